@@ -1,0 +1,20 @@
+//! capgrasp-models: everything that defines a grasp and how CAPGrasp produces one.
+//!
+//! - [`geometry`]: grasps, cones, the approach-space transform of the paper's Eq. 2-3,
+//!   frames and control points (Eq. 4). Plain nalgebra types in `f64`.
+//! - [`gripper`]: data-driven parallel-jaw gripper descriptions (Franka Panda default).
+//! - [`task`]: progress and cancellation for long computations.
+
+pub mod error;
+pub mod geometry;
+pub mod gripper;
+pub mod task;
+pub mod training_set;
+
+pub use geometry::{
+    ApproachSpace, Cone, GeometryError, Grasp, PANDA_CONTROL_POINTS, control_points,
+    symmetric_control_points,
+};
+pub use gripper::Gripper;
+pub use error::ModelError;
+pub use training_set::{TrainingObject, TrainingSet, TrainingSetSummary, View};
