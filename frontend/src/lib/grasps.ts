@@ -1,0 +1,92 @@
+// Grasps as the viewer needs them: filtering by score and top-k, poses as matrices,
+// the gripper's wireframe in its own frame, and the cone check per grasp.
+
+import { angleToAxisDeg, approachOf, type ConeSpec } from './cone';
+import { quatToMatrix, normalizeQuat, type QuatWxyz, type Vec3 } from './vec';
+
+export type Label = 'good' | 'bad' | 'unsure';
+
+export interface GraspView {
+  id: string;
+  q: QuatWxyz;
+  p: Vec3;
+  /** Discriminator score in [0, 1]; null when the method gave none (hand-placed grasps). */
+  score: number | null;
+  /** Simulated outcome when evaluated: true = held the object. */
+  simSuccess?: boolean | null;
+  simDetail?: string | null;
+  label?: Label | null;
+  comment?: string | null;
+}
+
+export interface GraspFilter {
+  minScore: number;
+  /** Keep only the k best by score; 0 or less keeps all. */
+  topK: number;
+}
+
+/** Indices into `grasps` that pass the filter, best score first (unscored grasps last). */
+export function filterGrasps(grasps: readonly GraspView[], f: GraspFilter): number[] {
+  const idx: number[] = [];
+  for (let i = 0; i < grasps.length; i++) {
+    const s = grasps[i].score;
+    if (s === null || s >= f.minScore) idx.push(i);
+  }
+  idx.sort((a, b) => (grasps[b].score ?? -Infinity) - (grasps[a].score ?? -Infinity) || a - b);
+  return f.topK > 0 ? idx.slice(0, f.topK) : idx;
+}
+
+/** Column-major 4x4 matrix (three.js Matrix4.fromArray order) of a grasp pose. */
+export function poseMatrix(q: QuatWxyz, p: Vec3, out: Float32Array | number[] = new Float32Array(16)): Float32Array | number[] {
+  const r = quatToMatrix(normalizeQuat(q) ?? [1, 0, 0, 0]);
+  out[0] = r[0][0]; out[1] = r[1][0]; out[2] = r[2][0]; out[3] = 0;
+  out[4] = r[0][1]; out[5] = r[1][1]; out[6] = r[2][1]; out[7] = 0;
+  out[8] = r[0][2]; out[9] = r[1][2]; out[10] = r[2][2]; out[11] = 0;
+  out[12] = p[0]; out[13] = p[1]; out[14] = p[2]; out[15] = 1;
+  return out;
+}
+
+/**
+ * Panda gripper wireframe in the gripper frame (metres): the paper's control points
+ * (Eq. 4) joined as stem, crossbar and two fingers. Pairs of segment end points.
+ */
+export const GRIPPER_SEGMENTS: [Vec3, Vec3][] = [
+  [[0, 0, 0], [0, 0, 0.0753]],
+  [[-0.0527, 0, 0.0753], [0.0527, 0, 0.0753]],
+  [[0.0527, 0, 0.0753], [0.0527, 0, 0.1053]],
+  [[-0.0527, 0, 0.0753], [-0.0527, 0, 0.1053]],
+];
+
+/** Where the fingertips close: 0.105 m along the approach axis from the hand origin. */
+export const GRASP_CENTER_OFFSET = 0.105;
+
+export interface ConeCheck {
+  angleDeg: number;
+  inCone: boolean;
+}
+
+export function checkCone(cone: ConeSpec | null, q: QuatWxyz): ConeCheck | null {
+  if (!cone) return null;
+  const angleDeg = angleToAxisDeg(cone, approachOf(q));
+  return { angleDeg, inCone: angleDeg <= cone.halfAngleDeg + 1e-9 };
+}
+
+/** Step the selection through the visible grasps, wrapping at the ends. */
+export function stepSelection(visible: readonly number[], current: number | null, delta: number): number | null {
+  if (visible.length === 0) return null;
+  const at = current === null ? -1 : visible.indexOf(current);
+  if (at < 0) return delta >= 0 ? visible[0] : visible[visible.length - 1];
+  return visible[(((at + delta) % visible.length) + visible.length) % visible.length];
+}
+
+/** A grasp whose fingertips sit at `surfacePoint`, approaching along `approach` (unit). */
+export function graspAtSurface(surfacePoint: Vec3, approach: Vec3, q: QuatWxyz): { q: QuatWxyz; p: Vec3 } {
+  return {
+    q,
+    p: [
+      surfacePoint[0] - approach[0] * GRASP_CENTER_OFFSET,
+      surfacePoint[1] - approach[1] * GRASP_CENTER_OFFSET,
+      surfacePoint[2] - approach[2] * GRASP_CENTER_OFFSET,
+    ],
+  };
+}

@@ -1,0 +1,56 @@
+import { describe, expect, it } from 'vitest';
+import { checkCone, filterGrasps, graspAtSurface, poseMatrix, stepSelection, type GraspView } from '../src/lib/grasps';
+import { makeCone } from '../src/lib/cone';
+import { quatFromTo, type QuatWxyz } from '../src/lib/vec';
+
+const g = (id: string, score: number | null, q: QuatWxyz = [1, 0, 0, 0]): GraspView => ({ id, q, p: [0, 0, 0], score });
+
+describe('filterGrasps', () => {
+  const grasps = [g('a', 0.2), g('b', 0.9), g('c', 0.5), g('d', null), g('e', 0.7)];
+  it('keeps scores above the threshold, best first, unscored last', () => {
+    expect(filterGrasps(grasps, { minScore: 0.4, topK: 0 }).map((i) => grasps[i].id)).toEqual(['b', 'e', 'c', 'd']);
+  });
+  it('applies top-k after the threshold', () => {
+    expect(filterGrasps(grasps, { minScore: 0, topK: 2 }).map((i) => grasps[i].id)).toEqual(['b', 'e']);
+  });
+});
+
+describe('poseMatrix', () => {
+  it('is column-major with the translation last', () => {
+    const m = poseMatrix([Math.SQRT1_2, 0, 0, Math.SQRT1_2], [1, 2, 3]);
+    // 90 degrees about z: x -> y; first column is R[:,0] = (0, 1, 0).
+    expect(m[0]).toBeCloseTo(0, 12);
+    expect(m[1]).toBeCloseTo(1, 12);
+    expect([m[12], m[13], m[14], m[15]]).toEqual([1, 2, 3, 1]);
+  });
+});
+
+describe('checkCone', () => {
+  it('reports the approach angle and membership', () => {
+    const down = quatFromTo([0, 0, 1], [0, 0, -1]);
+    const side = quatFromTo([0, 0, 1], [1, 0, 0]);
+    const cone = makeCone([0, 0, -1], 30);
+    expect(checkCone(cone, down)).toEqual({ angleDeg: 0, inCone: true });
+    const s = checkCone(cone, side)!;
+    expect(s.angleDeg).toBeCloseTo(90, 9);
+    expect(s.inCone).toBe(false);
+    expect(checkCone(null, down)).toBeNull();
+  });
+});
+
+describe('stepSelection', () => {
+  it('wraps around the visible list', () => {
+    expect(stepSelection([4, 2, 7], null, 1)).toBe(4);
+    expect(stepSelection([4, 2, 7], null, -1)).toBe(7);
+    expect(stepSelection([4, 2, 7], 7, 1)).toBe(4);
+    expect(stepSelection([4, 2, 7], 4, -1)).toBe(7);
+    expect(stepSelection([], 3, 1)).toBeNull();
+  });
+});
+
+describe('graspAtSurface', () => {
+  it('puts the fingertip centre on the surface point', () => {
+    const r = graspAtSurface([0, 0, 0.1], [0, 0, -1], [0, 1, 0, 0]);
+    expect(r.p[2]).toBeCloseTo(0.205, 12);
+  });
+});
