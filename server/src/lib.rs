@@ -1,0 +1,3 @@
+//! capgrasp-server: the axum web service and the `capgrasp` command-line tool.
+
+pub mod cli;
