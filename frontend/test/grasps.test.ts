@@ -54,3 +54,13 @@ describe('graspAtSurface', () => {
     expect(r.p[2]).toBeCloseTo(0.205, 12);
   });
 });
+
+import { methodName } from '../src/lib/methods';
+describe('methodName', () => {
+  it('folds the refinement choice into the CAPGrasp method name', () => {
+    expect(methodName('capgrasp', 'constrained')).toBe('capgrasp-cr');
+    expect(methodName('capgrasp', 'unconstrained')).toBe('capgrasp-ur');
+    expect(methodName('capgrasp', 'none')).toBe('capgrasp');
+    expect(methodName('graspnet', 'constrained')).toBe('graspnet');
+  });
+});

@@ -61,16 +61,19 @@ function statusTitle(status: number): string {
 
 // ---- Resource shapes (fields the workbench reads; the server may send more) ----
 
-export interface User { id: string; username: string; is_admin?: boolean }
-export interface Project { id: string; name: string; role?: string }
+/** Server ids are integers; the client treats them as opaque. */
+export type Id = number | string;
+
+export interface User { id: Id; username: string; is_admin?: boolean }
+export interface Project { id: Id; name: string; role?: string }
 
 export interface ObjectMeta {
-  id: string;
+  id: Id;
   name: string;
   format?: string;
   point_count?: number;
   has_mesh?: boolean;
-  project_id?: string;
+  project_id?: Id;
   created_at?: string;
   [k: string]: unknown;
 }
@@ -78,8 +81,8 @@ export interface ObjectMeta {
 export interface Page<T> { items: T[]; next_cursor?: string | null }
 
 export interface Constraint {
-  id: string;
-  object_id: string;
+  id: Id;
+  object_id: Id;
   name: string;
   axis: Vec3;
   half_angle_deg: number;
@@ -87,7 +90,7 @@ export interface Constraint {
 
 export type JobStatus = 'queued' | 'running' | 'succeeded' | 'failed' | 'cancelled' | 'dead';
 export interface Job {
-  id: string;
+  id: Id;
   kind: string;
   status: JobStatus;
   progress: number;
@@ -108,7 +111,7 @@ export interface JobEvent {
 }
 
 export interface ApiGrasp {
-  id: string;
+  id: Id;
   q: QuatWxyz;
   p: Vec3;
   score?: number | null;
@@ -121,8 +124,8 @@ export interface ApiGrasp {
 }
 
 export interface GraspSet {
-  id: string;
-  object_id: string;
+  id: Id;
+  object_id: Id;
   method?: string;
   constraint?: { axis: Vec3; half_angle_deg: number } | null;
   created_at?: string;
@@ -132,8 +135,8 @@ export interface GraspSet {
 
 export type AnnotationLabel = 'good' | 'bad' | 'unsure';
 export interface Annotation {
-  id: string;
-  grasp_id: string;
+  id: Id;
+  grasp_id: Id;
   label: AnnotationLabel;
   comment?: string | null;
   author?: string;
@@ -141,12 +144,11 @@ export interface Annotation {
 }
 
 export interface SampleRequest {
-  object_id: string;
+  object_id: Id;
   method: string;
   n: number;
-  refinement: 'none' | 'unconstrained' | 'constrained';
-  constraint?: { axis: Vec3; half_angle_deg: number } | null;
-  constraint_id?: string;
+  constraint?: { axis: Vec3; half_angle_deg: number };
+  
 }
 
 // ---- Client ----
@@ -254,13 +256,13 @@ export class Api {
     if (cursor) q.set('cursor', cursor);
     return this.request('GET', `/objects?${q}`);
   }
-  object(id: string): Promise<ObjectMeta> { return this.request('GET', `/objects/${encodeURIComponent(id)}`); }
-  async cloud(id: string): Promise<ArrayBuffer> {
-    const res = await this.fetchFn(this.url(`/objects/${encodeURIComponent(id)}/cloud`), { credentials: 'same-origin', headers: { Accept: 'application/octet-stream' } });
+  object(id: Id): Promise<ObjectMeta> { return this.request('GET', `/objects/${encodeURIComponent(String(id))}`); }
+  async cloud(id: Id): Promise<ArrayBuffer> {
+    const res = await this.fetchFn(this.url(`/objects/${encodeURIComponent(String(id))}/cloud`), { credentials: 'same-origin', headers: { Accept: 'application/octet-stream' } });
     if (!res.ok) throw new ApiError(toProblem(res.status, res.headers.get('content-type'), await res.text()));
     return res.arrayBuffer();
   }
-  originalUrl(id: string): string { return this.url(`/objects/${encodeURIComponent(id)}/original`); }
+  originalUrl(id: Id): string { return this.url(`/objects/${encodeURIComponent(String(id))}/original`); }
 
   /** Multipart upload through XHR, the only browser API that reports upload progress. */
   upload(file: File, fields: { name?: string; scale?: number; project?: string }, onProgress: (fraction: number) => void): Promise<ObjectMeta> {
@@ -289,34 +291,34 @@ export class Api {
   }
 
   // Constraints
-  constraints(objectId: string): Promise<Page<Constraint>> {
-    return this.request('GET', `/constraints?object_id=${encodeURIComponent(objectId)}`);
+  constraints(objectId: Id): Promise<Page<Constraint>> {
+    return this.request('GET', `/constraints?object_id=${encodeURIComponent(String(objectId))}`);
   }
   createConstraint(c: Omit<Constraint, 'id'>): Promise<Constraint> { return this.request('POST', '/constraints', c); }
-  updateConstraint(id: string, c: Partial<Omit<Constraint, 'id' | 'object_id'>>): Promise<Constraint> {
-    return this.request('PATCH', `/constraints/${encodeURIComponent(id)}`, c);
+  updateConstraint(id: Id, c: Partial<Omit<Constraint, 'id' | 'object_id'>>): Promise<Constraint> {
+    return this.request('PATCH', `/constraints/${encodeURIComponent(String(id))}`, c);
   }
-  deleteConstraint(id: string): Promise<void> { return this.request('DELETE', `/constraints/${encodeURIComponent(id)}`); }
+  deleteConstraint(id: Id): Promise<void> { return this.request('DELETE', `/constraints/${encodeURIComponent(String(id))}`); }
 
   // Jobs
   enqueueSample(r: SampleRequest): Promise<Job> { return this.request('POST', '/jobs', { kind: 'sample', ...r }); }
-  enqueueEvaluate(graspSetId: string): Promise<Job> { return this.request('POST', '/jobs', { kind: 'evaluate', grasp_set_id: graspSetId }); }
-  job(id: string): Promise<Job> { return this.request('GET', `/jobs/${encodeURIComponent(id)}`); }
-  cancelJob(id: string): Promise<Job> { return this.request('POST', `/jobs/${encodeURIComponent(id)}/cancel`); }
-  jobEventsUrl(id: string): string { return this.url(`/jobs/${encodeURIComponent(id)}/events`); }
+  enqueueEvaluate(graspSetId: Id): Promise<Job> { return this.request('POST', '/jobs', { kind: 'evaluate', grasp_set_id: graspSetId }); }
+  job(id: Id): Promise<Job> { return this.request('GET', `/jobs/${encodeURIComponent(String(id))}`); }
+  cancelJob(id: Id): Promise<Job> { return this.request('POST', `/jobs/${encodeURIComponent(String(id))}/cancel`); }
+  jobEventsUrl(id: Id): string { return this.url(`/jobs/${encodeURIComponent(String(id))}/events`); }
 
   // Grasp sets, grasps, annotations
-  graspSets(objectId: string): Promise<Page<GraspSet>> {
-    return this.request('GET', `/grasp-sets?object_id=${encodeURIComponent(objectId)}`);
+  graspSets(objectId: Id): Promise<Page<GraspSet>> {
+    return this.request('GET', `/grasp-sets?object_id=${encodeURIComponent(String(objectId))}`);
   }
-  graspSet(id: string): Promise<GraspSet> { return this.request('GET', `/grasp-sets/${encodeURIComponent(id)}`); }
-  createGraspSet(objectId: string, name: string, grasps: { q: QuatWxyz; p: Vec3 }[]): Promise<GraspSet> {
+  graspSet(id: Id): Promise<GraspSet> { return this.request('GET', `/grasp-sets/${encodeURIComponent(String(id))}`); }
+  createGraspSet(objectId: Id, name: string, grasps: { q: QuatWxyz; p: Vec3 }[]): Promise<GraspSet> {
     return this.request('POST', '/grasp-sets', { object_id: objectId, name, method: 'manual', grasps });
   }
-  annotate(graspId: string, label: AnnotationLabel, comment: string): Promise<Annotation> {
-    return this.request('POST', `/grasps/${encodeURIComponent(graspId)}/annotations`, { label, comment });
+  annotate(graspId: Id, label: AnnotationLabel, comment: string): Promise<Annotation> {
+    return this.request('POST', `/grasps/${encodeURIComponent(String(graspId))}/annotations`, { label, comment });
   }
-  deleteAnnotation(id: string): Promise<void> { return this.request('DELETE', `/annotations/${encodeURIComponent(id)}`); }
+  deleteAnnotation(id: Id): Promise<void> { return this.request('DELETE', `/annotations/${encodeURIComponent(String(id))}`); }
 }
 
 /** Parse one SSE message body from the job stream into a JobEvent. */

@@ -16,7 +16,7 @@ export interface ConeSpec {
 
 /** A cone kept per object; `id` is the server's once saved. */
 export interface NamedCone extends ConeSpec {
-  id?: string;
+  id?: string | number;
   name: string;
 }
 

@@ -7,7 +7,7 @@ import { quatToMatrix, normalizeQuat, type QuatWxyz, type Vec3 } from './vec';
 export type Label = 'good' | 'bad' | 'unsure';
 
 export interface GraspView {
-  id: string;
+  id: string | number;
   q: QuatWxyz;
   p: Vec3;
   /** Discriminator score in [0, 1]; null when the method gave none (hand-placed grasps). */

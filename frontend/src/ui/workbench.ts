@@ -16,20 +16,17 @@ import {
 import { checkCone, filterGrasps, graspAtSurface, stepSelection, type GraspView, type Label } from '../lib/grasps';
 import { actionFor, SHORTCUTS } from '../lib/keys';
 import { UndoStack } from '../lib/undo';
+import { METHOD_FAMILIES, methodName, REFINEMENTS, type Refinement } from '../lib/methods';
 import { diagonal } from '../lib/cloud';
 import { approachOf } from '../lib/cone';
 import { quatFromTo, type Vec3 } from '../lib/vec';
 import { parseInWorker, type LoadedCloud } from '../workers/protocol';
+import type { Id } from '../lib/api';
 import { Viewer, type ColorMode, type ViewPreset } from '../viewer/viewer';
 import { clear, fmt, h } from './dom';
 
 const UPLOAD_TYPES = '.ply,.pcd,.obj,.stl,.xyz';
-const METHODS = [
-  ['capgrasp-cr', 'CAPGrasp-CR (cone-conditioned)'],
-  ['capgrasp', 'CAPGrasp (no refinement network)'],
-  ['graspnet', 'GraspNet baseline (unconstrained)'],
-  ['uniform', 'Uniform antipodal sampler'],
-] as const;
+
 
 interface ConeEntry extends NamedCone { key: string }
 
@@ -44,7 +41,7 @@ export class Workbench {
   private graspSets: GraspSet[] = [];
   private graspSet: GraspSet | null = null;
   private grasps: GraspView[] = [];
-  private annotationIds = new Map<string, string>();
+  private annotationIds = new Map<Id, Id>();
   private visible: number[] = [];
   private selected: number | null = null;
   private minScore = 0;
@@ -110,10 +107,11 @@ export class Workbench {
 
   private buildLayout(): void {
     const e = this.el;
-    for (const [v, label] of METHODS) e.method.append(h('option', { value: v }, label));
-    for (const [v, label] of [['constrained', 'constrained (stay in cone)'], ['unconstrained', 'unconstrained'], ['none', 'none']]) {
-      e.refinement.append(h('option', { value: v }, label));
-    }
+    for (const m of METHOD_FAMILIES) e.method.append(h('option', { value: m.id }, m.label));
+    for (const [v, label] of REFINEMENTS) e.refinement.append(h('option', { value: v }, label));
+    e.method.addEventListener('change', () => {
+      e.refinement.disabled = !METHOD_FAMILIES.find((m) => m.id === e.method.value)?.refinable;
+    });
     e.uploadError.hidden = true; e.coneError.hidden = true; e.jobError.hidden = true;
     e.uploadProgress.hidden = true; e.jobProgress.hidden = true; e.cancelBtn.hidden = true;
 
@@ -166,7 +164,7 @@ export class Workbench {
     e.sampleBtn.addEventListener('click', () => void this.sample());
     e.cancelBtn.addEventListener('click', () => void this.cancelJob());
     e.evalBtn.addEventListener('click', () => void this.evaluate());
-    e.setSelect.addEventListener('change', () => void this.loadGraspSet(e.setSelect.value || null));
+    e.setSelect.addEventListener('change', () => void this.loadGraspSet(this.graspSets.find((g) => String(g.id) === e.setSelect.value)?.id ?? null));
     e.threshold.addEventListener('input', () => { this.minScore = Number(e.threshold.value); this.applyFilter(); });
     e.topK.addEventListener('change', () => { this.topK = Math.max(0, Math.floor(Number(e.topK.value) || 0)); this.applyFilter(); });
     e.undoBtn.addEventListener('click', () => void this.doUndo());
@@ -275,8 +273,8 @@ export class Workbench {
   private renderObjects(): void {
     clear(this.el.objectList);
     for (const o of this.objects) {
-      const li = h('li', { class: o.id === this.object?.id ? 'sel' : '', testid: 'object-item', title: o.id },
-        h('span', { class: 'name' }, o.name || o.id),
+      const li = h('li', { class: String(o.id) === String(this.object?.id) ? 'sel' : '', testid: 'object-item', title: String(o.id) },
+        h('span', { class: 'name' }, o.name || String(o.id)),
         h('span', { class: 'small muted' }, o.format ? String(o.format).toUpperCase() : ''));
       li.addEventListener('click', () => { location.hash = `#/objects/${o.id}`; });
       this.el.objectList.append(li);
@@ -289,8 +287,10 @@ export class Workbench {
     if (m) {
       const [_, oid, sid] = m;
       void _;
-      if (this.object?.id !== oid) await this.loadObject(decodeURIComponent(oid), sid ? decodeURIComponent(sid) : undefined);
-      else if (sid && this.graspSet?.id !== sid) await this.loadGraspSet(decodeURIComponent(sid));
+      const objectId = this.objects.find((o) => String(o.id) === decodeURIComponent(oid))?.id ?? (/^\d+$/.test(oid) ? Number(oid) : decodeURIComponent(oid));
+      const setId = sid ? (/^\d+$/.test(sid) ? Number(sid) : decodeURIComponent(sid)) : undefined;
+      if (String(this.object?.id) !== String(objectId)) await this.loadObject(objectId, setId);
+      else if (setId !== undefined && String(this.graspSet?.id) !== String(setId)) await this.loadGraspSet(setId);
     } else if (initial && this.objects.length) {
       location.hash = `#/objects/${this.objects[0].id}`;
     }
@@ -319,7 +319,7 @@ export class Workbench {
     }
   }
 
-  private async loadObject(id: string, setId?: string): Promise<void> {
+  private async loadObject(id: Id, setId?: Id): Promise<void> {
     const seq = ++this.loadSeq;
     this.eventSource?.close();
     this.undo.clear();
@@ -638,14 +638,12 @@ export class Workbench {
     try {
       const job = await this.api.enqueueSample({
         object_id: this.object.id,
-        method: e.method.value,
+        method: methodName(e.method.value, e.refinement.value as Refinement),
         n,
-        refinement: e.refinement.value as 'none' | 'unconstrained' | 'constrained',
-        constraint: c ? { axis: c.axis, half_angle_deg: c.halfAngleDeg } : null,
-        ...(c?.id ? { constraint_id: c.id } : {}),
+        ...(c ? { constraint: { axis: c.axis, half_angle_deg: c.halfAngleDeg } } : {}),
       });
       this.followJob(job, 'Sampling', (result) => {
-        const id = (result?.grasp_set_id ?? result?.grasp_set) as string | undefined;
+        const id = (result?.grasp_set_id ?? result?.grasp_set) as Id | undefined;
         void this.loadGraspSets(id);
       });
     } catch (err) {
@@ -728,7 +726,7 @@ export class Workbench {
 
   // ---------------- grasp sets ----------------
 
-  private async loadGraspSets(select?: string): Promise<void> {
+  private async loadGraspSets(select?: Id): Promise<void> {
     if (!this.object) return;
     try {
       const page = await this.api.graspSets(this.object.id);
@@ -742,13 +740,13 @@ export class Workbench {
     s.append(h('option', { value: '' }, this.graspSets.length ? '— choose —' : 'none yet'));
     for (const g of this.graspSets) {
       const n = g.grasp_count ?? g.grasps?.length;
-      s.append(h('option', { value: g.id }, `${g.method ?? 'grasps'}${n !== undefined ? ` · ${n}` : ''}${g.created_at ? ` · ${String(g.created_at).slice(5, 16).replace('T', ' ')}` : ''}`));
+      s.append(h('option', { value: String(g.id) }, `${g.method ?? 'grasps'}${n !== undefined ? ` · ${n}` : ''}${g.created_at ? ` · ${String(g.created_at).slice(5, 16).replace('T', ' ')}` : ''}`));
     }
-    const pick = select && this.graspSets.some((g) => g.id === select) ? select : select ?? this.graspSets[0]?.id;
+    const pick = select ?? this.graspSets[0]?.id;
     if (pick) await this.loadGraspSet(pick);
   }
 
-  private async loadGraspSet(id: string | null): Promise<void> {
+  private async loadGraspSet(id: Id | null): Promise<void> {
     this.selected = null;
     if (!id || !this.object) {
       this.graspSet = null; this.grasps = [];
@@ -758,7 +756,7 @@ export class Workbench {
     try {
       const gs = await this.api.graspSet(id);
       this.graspSet = gs;
-      this.el.setSelect.value = id;
+      this.el.setSelect.value = String(id);
       this.grasps = (gs.grasps ?? []).map((g) => this.toView(g));
       const wanted = `#/objects/${this.object.id}/sets/${id}`;
       if (location.hash !== wanted) history.replaceState(null, '', wanted);
