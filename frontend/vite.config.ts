@@ -16,6 +16,7 @@ export default defineConfig({
   server: { proxy: { '/api': { target: api, changeOrigin: false } } },
   test: {
     include: ['test/**/*.test.ts'],
+    benchmark: { include: ['test/**/*.bench.ts'] },
     environment: 'node',
   },
 });

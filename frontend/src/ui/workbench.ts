@@ -260,10 +260,13 @@ export class Workbench {
 
   // ---------------- objects ----------------
 
-  private async refreshObjects(): Promise<void> {
+  private objectsCursor: string | null = null;
+
+  private async refreshObjects(more = false): Promise<void> {
     try {
-      const page = await this.api.objects();
-      this.objects = page.items ?? [];
+      const page = await this.api.objects(more ? this.objectsCursor ?? undefined : undefined);
+      this.objects = more ? [...this.objects, ...(page.items ?? [])] : page.items ?? [];
+      this.objectsCursor = page.next_cursor ?? null;
     } catch (e) {
       this.showError(this.el.uploadError, e);
     }
@@ -280,6 +283,9 @@ export class Workbench {
       this.el.objectList.append(li);
     }
     if (this.objects.length === 0) this.el.objectList.append(h('li', { class: 'muted' }, 'No objects yet: upload a scan.'));
+    if (this.objectsCursor) {
+      this.el.objectList.append(h('li', { class: 'muted small', testid: 'objects-more', onclick: () => void this.refreshObjects(true) }, 'Show more…'));
+    }
   }
 
   private async followHash(initial = false): Promise<void> {

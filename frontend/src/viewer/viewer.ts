@@ -225,18 +225,17 @@ export class Viewer {
   setView(preset: ViewPreset): void {
     const c = new THREE.Vector3(...this.centre);
     const d = this.size * 1.8;
-    const dirs: Record<ViewPreset, THREE.Vector3> = {
+    const dirs: Record<Exclude<ViewPreset, 'camera'>, THREE.Vector3> = {
       front: new THREE.Vector3(0, -1, 0),
       side: new THREE.Vector3(1, 0, 0),
       top: new THREE.Vector3(0, -0.0001, 1),
       iso: new THREE.Vector3(1, -1.2, 0.9).normalize(),
-      // The camera view of a scan: looking along +z... from the origin of the scan frame.
-      camera: new THREE.Vector3(0, 0, 0),
     };
     if (preset === 'camera') {
-      // Scans are taken by a camera at the scan frame's origin: look from there at the object.
+      // A scan's frame is its camera's: look from the origin at the object. Objects
+      // centred on the origin (meshes) have no camera; look down from above instead.
       const from = new THREE.Vector3(0, 0, 0);
-      if (from.distanceTo(c) < this.size * 0.5) from.copy(c).add(new THREE.Vector3(0, 0, d));
+      if (from.distanceTo(c) < this.size * 0.5) from.copy(c).add(new THREE.Vector3(0, -0.0001, d));
       this.camera.position.copy(from);
     } else {
       this.camera.position.copy(c).addScaledVector(dirs[preset], d);
@@ -323,7 +322,7 @@ export class Viewer {
       this.scene.add(pivot);
     }
     pivot.clear();
-    const radius = this.size * 0.9;
+    const radius = this.size * 0.7;
     const profile = coneLatheProfile(cone.halfAngleDeg, radius).map(([x, y]) => new THREE.Vector2(x, y));
     const geo = new THREE.LatheGeometry(profile, 48);
     const color = active ? 0xffb74d : 0x64b5f6;
