@@ -1,0 +1,11 @@
+//! capgrasp-methods: the grasp samplers a user can pick by name, and the simulation
+//! benchmark of the paper's section VI-A (sectors, coverage, success-over-coverage AUC,
+//! kept ratio).
+
+pub mod coverage;
+pub mod curve;
+pub mod sectors;
+
+pub use coverage::{CoverageRule, kept_ratio};
+pub use curve::{CurvePoint, SuccessCoverageCurve};
+pub use sectors::{SECTOR_COUNT, Sector, sector_of, sectors};
