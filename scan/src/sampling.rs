@@ -62,7 +62,9 @@ pub fn sample_surface(
     let mut normals = Vec::with_capacity(n);
     for _ in 0..n {
         let r = rng.random::<f64>() * total;
-        let k = cumulative.partition_point(|&c| c <= r).min(triangles.len() - 1);
+        let k = cumulative
+            .partition_point(|&c| c <= r)
+            .min(triangles.len() - 1);
         let [a, b, c] = triangles[k].map(|i| vertices[i as usize].coords.cast::<f64>());
         // Uniform barycentric coordinates by reflecting the unit square's upper half.
         let (mut u, mut v) = (rng.random::<f64>(), rng.random::<f64>());
@@ -96,10 +98,17 @@ mod tests {
 
     #[test]
     fn surface_samples_lie_on_the_triangle() {
-        let v = [Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.0, 0.0), Point3::new(0.0, 1.0, 0.0)];
+        let v = [
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(1.0, 0.0, 0.0),
+            Point3::new(0.0, 1.0, 0.0),
+        ];
         let (p, n) = sample_surface(&v, &[[0, 1, 2], [0, 0, 1]], 200, 3);
         assert_eq!(p.len(), 200);
-        assert!(p.iter().all(|q| q.z == 0.0 && q.x >= 0.0 && q.y >= 0.0 && q.x + q.y <= 1.0 + 1e-6));
+        assert!(
+            p.iter()
+                .all(|q| q.z == 0.0 && q.x >= 0.0 && q.y >= 0.0 && q.x + q.y <= 1.0 + 1e-6)
+        );
         assert!(n.iter().all(|m| (m.z - 1.0).abs() < 1e-6));
     }
 }

@@ -1,0 +1,1 @@
+//! LZF (de)compression for PCD binary_compressed.
