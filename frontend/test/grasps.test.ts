@@ -64,3 +64,18 @@ describe('methodName', () => {
     expect(methodName('graspnet', 'constrained')).toBe('graspnet');
   });
 });
+
+import { poseOf, simOf } from '../src/lib/grasps';
+describe('server grasp shapes', () => {
+  it('reads q/p, nested poses and column form', () => {
+    expect(poseOf({ q: [1, 0, 0, 0], p: [1, 2, 3] })).toEqual({ q: [1, 0, 0, 0], p: [1, 2, 3] });
+    expect(poseOf({ pose: { q: [0, 1, 0, 0], p: [0, 0, 1] } }).q).toEqual([0, 1, 0, 0]);
+    expect(poseOf({ qw: 1, qx: 0, qy: 0, qz: 0, px: 4, py: 5, pz: 6 }).p).toEqual([4, 5, 6]);
+  });
+  it('reads simulated outcomes', () => {
+    expect(simOf(null)).toEqual({ success: null, detail: null });
+    expect(simOf(true).success).toBe(true);
+    expect(simOf({ success: false, reason: 'slipped while shaking' })).toEqual({ success: false, detail: 'slipped while shaking' });
+    expect(simOf('success').success).toBe(true);
+  });
+});

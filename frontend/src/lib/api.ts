@@ -112,12 +112,14 @@ export interface JobEvent {
 
 export interface ApiGrasp {
   id: Id;
-  q: QuatWxyz;
-  p: Vec3;
+  q?: QuatWxyz;
+  p?: Vec3;
   score?: number | null;
   in_cone?: boolean | null;
+  cone_angle_deg?: number | null;
   sim_success?: boolean | null;
-  sim_outcome?: string | null;
+  /** JSON: the simulator's outcome (an object with `success`, or a word). */
+  sim_outcome?: unknown;
   annotation?: Annotation | null;
   annotations?: Annotation[];
   [k: string]: unknown;
@@ -128,6 +130,8 @@ export interface GraspSet {
   object_id: Id;
   method?: string;
   constraint?: { axis: Vec3; half_angle_deg: number } | null;
+  constraint_id?: Id | null;
+  grasp_count?: number;
   created_at?: string;
   grasps?: ApiGrasp[];
   [k: string]: unknown;
@@ -317,6 +321,9 @@ export class Api {
   }
   annotate(graspId: Id, label: AnnotationLabel, comment: string): Promise<Annotation> {
     return this.request('POST', `/grasps/${encodeURIComponent(String(graspId))}/annotations`, { label, comment });
+  }
+  annotations(graspSetId: Id): Promise<Page<Annotation>> {
+    return this.request('GET', `/annotations?grasp_set_id=${encodeURIComponent(String(graspSetId))}&limit=1000`);
   }
   deleteAnnotation(id: Id): Promise<void> { return this.request('DELETE', `/annotations/${encodeURIComponent(String(id))}`); }
 }

@@ -90,3 +90,26 @@ export function graspAtSurface(surfacePoint: Vec3, approach: Vec3, q: QuatWxyz):
     ],
   };
 }
+
+/** A grasp's pose whichever way the server spells it: q/p, a nested pose, or columns. */
+export function poseOf(g: Record<string, unknown>): { q: QuatWxyz; p: Vec3 } {
+  const r = g;
+  const nested = (r.pose ?? r.grasp) as { q?: QuatWxyz; p?: Vec3 } | undefined;
+  const q = (r.q ?? nested?.q ?? [r.qw, r.qx, r.qy, r.qz]) as QuatWxyz;
+  const p = (r.p ?? nested?.p ?? [r.px, r.py, r.pz]) as Vec3;
+  return { q: q.map(Number) as QuatWxyz, p: p.map(Number) as Vec3 };
+}
+
+/** The simulated outcome: a boolean, a word, or an object with `success` and a reason. */
+export function simOf(v: unknown): { success: boolean | null; detail: string | null } {
+  if (v === null || v === undefined) return { success: null, detail: null };
+  if (typeof v === 'boolean') return { success: v, detail: null };
+  if (typeof v === 'string') return { success: /^(success|held|ok|true)$/i.test(v), detail: v };
+  if (typeof v === 'object') {
+    const o = v as Record<string, unknown>;
+    const success = typeof o.success === 'boolean' ? o.success : typeof o.held === 'boolean' ? o.held : null;
+    const detail = [o.reason, o.outcome, o.failure, o.message].find((x) => typeof x === 'string') as string | undefined;
+    return { success, detail: detail ?? null };
+  }
+  return { success: null, detail: null };
+}

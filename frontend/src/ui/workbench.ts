@@ -7,13 +7,13 @@ import { STLLoader } from 'three/examples/jsm/loaders/STLLoader.js';
 import { PLYLoader } from 'three/examples/jsm/loaders/PLYLoader.js';
 import {
   Api, isTerminal, parseJobEvent,
-  type AnnotationLabel, type ApiGrasp, type Constraint, type GraspSet, type Job, type JobEvent, type ObjectMeta, type User,
+  type Annotation, type AnnotationLabel, type ApiGrasp, type Constraint, type GraspSet, type Job, type JobEvent, type ObjectMeta, type User,
 } from '../lib/api';
 import {
   axisFromSurfacePoint, clampHalfAngle, DEFAULT_HALF_ANGLE_DEG, describeCone, makeCone, parseHalfAngle,
   TOP_DOWN_AXIS, type NamedCone,
 } from '../lib/cone';
-import { checkCone, filterGrasps, graspAtSurface, stepSelection, type GraspView, type Label } from '../lib/grasps';
+import { checkCone, filterGrasps, graspAtSurface, poseOf, simOf, stepSelection, type GraspView, type Label } from '../lib/grasps';
 import { actionFor, SHORTCUTS } from '../lib/keys';
 import { UndoStack } from '../lib/undo';
 import { METHOD_FAMILIES, methodName, REFINEMENTS, type Refinement } from '../lib/methods';
@@ -764,6 +764,7 @@ export class Workbench {
       this.graspSet = gs;
       this.el.setSelect.value = String(id);
       this.grasps = (gs.grasps ?? []).map((g) => this.toView(g));
+      await this.mergeAnnotations(gs);
       const wanted = `#/objects/${this.object.id}/sets/${id}`;
       if (location.hash !== wanted) history.replaceState(null, '', wanted);
       this.applyFilter();
@@ -776,16 +777,38 @@ export class Workbench {
   private toView(g: ApiGrasp): GraspView {
     const ann = g.annotation ?? (g.annotations?.length ? g.annotations[g.annotations.length - 1] : null);
     if (ann) this.annotationIds.set(g.id, ann.id);
-    const sim = g.sim_success ?? (typeof g.sim_outcome === 'string' ? g.sim_outcome === 'success' : null);
+    const pose = poseOf(g as Record<string, unknown>);
+    const sim = simOf(g.sim_outcome ?? g.sim_success);
     return {
-      id: g.id, q: g.q, p: g.p,
+      id: g.id, q: pose.q, p: pose.p,
       score: typeof g.score === 'number' ? g.score : null,
-      simSuccess: sim,
-      simDetail: typeof g.sim_outcome === 'string' ? g.sim_outcome : null,
+      simSuccess: sim.success,
+      simDetail: sim.detail,
       label: ann?.label ?? null,
-      comment: ann?.comment ?? null,
-      serverInCone: typeof g.in_cone === 'boolean' ? g.in_cone : null,
-    } as GraspView & { serverInCone: boolean | null };
+      comment: ann?.comment || null,
+    };
+  }
+
+  /** Labels live in their own resource when the set's grasps do not carry them. */
+  private async mergeAnnotations(gs: GraspSet): Promise<void> {
+    if ((gs.grasps ?? []).some((g) => g.annotation !== undefined || g.annotations !== undefined)) return;
+    let items: Annotation[] = [];
+    try {
+      items = (await this.api.annotations(gs.id)).items ?? [];
+    } catch {
+      return; // no annotations to show is not an error for viewing grasps
+    }
+    // Newest annotation per grasp wins: ids grow with time.
+    items.sort((a, b) => Number(a.id) - Number(b.id));
+    const byGrasp = new Map<string, Annotation>();
+    for (const a of items) byGrasp.set(String(a.grasp_id), a);
+    for (const g of this.grasps) {
+      const a = byGrasp.get(String(g.id));
+      if (!a) continue;
+      g.label = a.label;
+      g.comment = a.comment || null;
+      this.annotationIds.set(g.id, a.id);
+    }
   }
 
   /** The cone grasps are judged against: the set's own, else the active cone. */
@@ -793,6 +816,9 @@ export class Workbench {
     if (preview) return preview;
     const setCone = this.graspSet?.constraint;
     if (setCone?.axis) return { axis: setCone.axis, halfAngleDeg: setCone.half_angle_deg };
+    const setConeId = this.graspSet?.constraint_id;
+    const saved = setConeId !== undefined && setConeId !== null ? this.cones.find((c) => String(c.id) === String(setConeId)) : undefined;
+    if (saved) return { axis: saved.axis, halfAngleDeg: saved.halfAngleDeg };
     const c = this.cone();
     return c ? { axis: c.axis, halfAngleDeg: c.halfAngleDeg } : null;
   }
@@ -833,7 +859,7 @@ export class Workbench {
     }
     const check = checkCone(this.judgingCone(), g.q);
     const a = approachOf(g.q);
-    const sim = g.simSuccess === true ? 'held the object' : g.simSuccess === false ? `failed${g.simDetail && g.simDetail !== 'failure' ? ` (${g.simDetail})` : ''}` : 'not simulated';
+    const sim = g.simSuccess === true ? `held the object${g.simDetail ? ` (${g.simDetail})` : ''}` : g.simSuccess === false ? `failed${g.simDetail ? ` (${g.simDetail})` : ''}` : g.simDetail ?? 'not simulated';
     const rank = this.visible.indexOf(this.selected!) + 1;
     box.append(
       h('div', { class: 'kv small', testid: 'grasp-details' },
@@ -957,4 +983,5 @@ export class Workbench {
     }
   }
 }
+
 
