@@ -173,6 +173,8 @@ test('sample grasps with live progress and see them drawn', async (t) => {
   await page.press(byTestId('top-k'), 'Enter');
   await settle(page);
   await page.screenshot({ path: shot('05-grasps') });
+  // The README's picture: `CAPGRASP_E2E_DOC_IMAGE=docs/img/workbench.png scripts/frontend-test.sh`.
+  if (process.env.CAPGRASP_E2E_DOC_IMAGE) fs.copyFileSync(shot('05-grasps'), path.resolve(REPO, process.env.CAPGRASP_E2E_DOC_IMAGE));
   state.sampled = true;
 });
 
@@ -199,11 +201,17 @@ test('annotate a grasp with the keyboard and find the label after a reload', asy
   assert.equal(await page.inputValue(byTestId('annotation-comment')), 'fingers straddle the rim');
 });
 
-test('a malformed scan is refused with the server\'s message', async () => {
-  const bad = path.join(tmp, 'broken.ply');
-  fs.writeFileSync(bad, 'ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\nnot numbers at all\n');
+test('a malformed scan dropped on the page is refused with the server\'s message', async () => {
+  const content = 'ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\nnot numbers at all\n';
   const uploaded = page.waitForResponse((r) => r.url().endsWith('/api/v1/objects') && r.request().method() === 'POST');
-  await page.setInputFiles(byTestId('upload-input'), bad);
+  // Drag and drop, as a user would: a real DataTransfer carrying a File.
+  const dataTransfer = await page.evaluateHandle((text) => {
+    const dt = new DataTransfer();
+    dt.items.add(new File([text], 'broken.ply', { type: 'application/octet-stream' }));
+    return dt;
+  }, content);
+  await page.dispatchEvent(byTestId('drop-zone'), 'dragover', { dataTransfer });
+  await page.dispatchEvent(byTestId('drop-zone'), 'drop', { dataTransfer });
   const res = await uploaded;
   assert.ok(res.status() >= 400 && res.status() < 500, `malformed upload answered ${res.status()}`);
   const problem = await res.json();
@@ -217,4 +225,3 @@ test('no script errors in the page', () => {
   assert.deepEqual(pageErrors, []);
 });
 
-void REPO;
