@@ -775,7 +775,7 @@ export class Workbench {
   }
 
   private toView(g: ApiGrasp): GraspView {
-    const ann = g.annotation ?? (g.annotations?.length ? g.annotations[g.annotations.length - 1] : null);
+    const ann = g.annotation ?? (g.annotations?.length ? [...g.annotations].sort((a, b) => Number(a.id) - Number(b.id)).at(-1)! : null);
     if (ann) this.annotationIds.set(g.id, ann.id);
     const pose = poseOf(g as Record<string, unknown>);
     const sim = simOf(g.sim_outcome ?? g.sim_success);
