@@ -1,0 +1,8 @@
+//! capgrasp-dataset: objects, simulated views and labelled grasps for training and benchmarks.
+
+pub mod camera;
+pub mod mesh;
+pub mod procedural;
+pub mod seeds;
+
+pub use mesh::{Hit, Mesh, MeshError, ObjectMesh};
