@@ -5,11 +5,18 @@
 //! - [`gripper`]: data-driven parallel-jaw gripper descriptions (Franka Panda default).
 //! - [`task`]: progress and cancellation for long computations.
 
+pub mod conditioning;
 pub mod error;
 pub mod geometry;
 pub mod gripper;
+pub mod loss;
+pub mod metrics;
+pub mod nets;
+pub mod refine;
+pub mod sampler;
 pub mod task;
 pub mod training_set;
+pub mod weights;
 
 pub use geometry::{
     ApproachSpace, Cone, GeometryError, Grasp, PANDA_CONTROL_POINTS, control_points,
@@ -18,3 +25,4 @@ pub use geometry::{
 pub use gripper::Gripper;
 pub use error::ModelError;
 pub use training_set::{TrainingObject, TrainingSet, TrainingSetSummary, View};
+pub use sampler::{RefineMode, SampleOutput, Sampler, ScoredGrasp};

@@ -1,0 +1,572 @@
+//! PointNet++ single-scale-grouping backbone, batched over grasps that share one cloud.
+//!
+//! Farthest point sampling and ball queries depend only on distances, so they are
+//! computed once per object cloud ([`ObjectGrouping`]) and stay valid under the rotation
+//! into the approach space. A batch of M samples then only materialises the grouped
+//! relative coordinates and gather indices ([`BatchGrouping`]); every sample's network
+//! work is one batched matmul chain.
+//!
+//! A sample may carry a per-sample *prefix* of extra points (the discriminator's 6
+//! gripper control points). Prefix points are kept at every level: they are always
+//! centroids, and they come first in every ball query, so the grasp reaches the global
+//! feature even when it is far from the object (the reference code runs FPS on the
+//! union instead, which cannot share indices across grasps).
+
+use candle_core::{Device, Module, Tensor};
+use candle_nn::{Linear, VarBuilder};
+use nalgebra::Point3;
+use serde::{Deserialize, Serialize};
+
+use crate::error::ModelError;
+
+/// One set-abstraction level.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SetAbstractionConfig {
+    /// Object centroids chosen by farthest point sampling.
+    pub npoint: usize,
+    /// Ball radius in metres.
+    pub radius: f32,
+    /// Points per ball (the first found in index order, padded with the first).
+    pub nsample: usize,
+    /// Widths of the shared MLP.
+    pub mlp: Vec<usize>,
+}
+
+/// PointNet++ SSG: set-abstraction levels, a group-all level, then fully connected layers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PointNet2Config {
+    /// Points of the input cloud (clouds are resampled to exactly this many).
+    pub num_points: usize,
+    pub levels: Vec<SetAbstractionConfig>,
+    /// Shared MLP of the group-all level.
+    pub global_mlp: Vec<usize>,
+    /// Fully connected layers after the global max-pool.
+    pub fc: Vec<usize>,
+    /// Positions fed to the group-all level are divided by this (metres).
+    pub global_scale: f32,
+}
+
+impl PointNet2Config {
+    /// The reference SSG sizes of 6-DoF GraspNet / CAPGrasp (about 0.7 GFLOP per sample).
+    pub fn reference() -> Self {
+        Self {
+            num_points: 1024,
+            levels: vec![
+                SetAbstractionConfig {
+                    npoint: 128,
+                    radius: 0.02,
+                    nsample: 64,
+                    mlp: vec![64, 64, 128],
+                },
+                SetAbstractionConfig {
+                    npoint: 32,
+                    radius: 0.04,
+                    nsample: 128,
+                    mlp: vec![128, 128, 256],
+                },
+            ],
+            global_mlp: vec![256, 256, 512],
+            fc: vec![1024, 1024],
+            global_scale: 0.1,
+        }
+    }
+
+    /// A narrow configuration that trains on 2 CPU cores (about 25 MFLOP per sample).
+    /// Radii are larger than the reference because there are fewer centroids.
+    pub fn small() -> Self {
+        Self {
+            num_points: 1024,
+            levels: vec![
+                SetAbstractionConfig {
+                    npoint: 64,
+                    radius: 0.03,
+                    nsample: 16,
+                    mlp: vec![32, 32, 64],
+                },
+                SetAbstractionConfig {
+                    npoint: 16,
+                    radius: 0.06,
+                    nsample: 16,
+                    mlp: vec![64, 64, 128],
+                },
+            ],
+            global_mlp: vec![128, 128, 256],
+            fc: vec![256, 256],
+            global_scale: 0.1,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let bad = |s: String| Err(ModelError::BadConfig(s));
+        if self.num_points == 0 {
+            return bad("num_points must be positive".into());
+        }
+        let mut prev = self.num_points;
+        for (i, l) in self.levels.iter().enumerate() {
+            if l.npoint == 0 || l.npoint > prev {
+                return bad(format!("level {i}: npoint {} must be in 1..={prev}", l.npoint));
+            }
+            if l.nsample == 0 || !(l.radius.is_finite() && l.radius > 0.0) {
+                return bad(format!("level {i}: nsample and radius must be positive"));
+            }
+            if l.mlp.is_empty() || l.mlp.contains(&0) {
+                return bad(format!("level {i}: the MLP needs non-zero widths"));
+            }
+            prev = l.npoint;
+        }
+        if self.global_mlp.is_empty() || self.global_mlp.contains(&0) || self.fc.contains(&0) {
+            return bad("global MLP and FC widths must be non-zero".into());
+        }
+        if !(self.global_scale.is_finite() && self.global_scale > 0.0) {
+            return bad("global_scale must be positive".into());
+        }
+        Ok(())
+    }
+
+    /// Width of the backbone's output feature.
+    pub fn out_dim(&self) -> usize {
+        *self.fc.last().unwrap_or(self.global_mlp.last().unwrap_or(&0))
+    }
+}
+
+/// Farthest point sampling starting at index 0: `n` indices into `points`.
+/// When `n` exceeds the number of points, the sampled order repeats cyclically.
+pub fn farthest_point_sample(points: &[Point3<f32>], n: usize) -> Vec<usize> {
+    let len = points.len();
+    if len == 0 || n == 0 {
+        return Vec::new();
+    }
+    let take = n.min(len);
+    let mut chosen = Vec::with_capacity(n);
+    let mut dist = vec![f32::INFINITY; len];
+    let mut current = 0usize;
+    for _ in 0..take {
+        chosen.push(current);
+        let c = points[current];
+        let mut best = (0usize, -1.0f32);
+        for (i, p) in points.iter().enumerate() {
+            let d = (p - c).norm_squared();
+            if d < dist[i] {
+                dist[i] = d;
+            }
+            if dist[i] > best.1 {
+                best = (i, dist[i]);
+            }
+        }
+        current = best.0;
+    }
+    for i in take..n {
+        chosen.push(chosen[i % take]);
+    }
+    chosen
+}
+
+/// Indices (in index order) of the first `nsample` points within `radius` of `center`.
+fn ball(points: &[Point3<f32>], center: &Point3<f32>, r2: f32, nsample: usize, out: &mut Vec<u32>) {
+    for (i, p) in points.iter().enumerate() {
+        if out.len() >= nsample {
+            break;
+        }
+        if (p - center).norm_squared() < r2 {
+            out.push(i as u32);
+        }
+    }
+}
+
+/// The rotation-invariant part of the grouping of one object cloud.
+#[derive(Clone, Debug)]
+pub struct ObjectGrouping {
+    /// Per level: the level's object centroids as indices into the cloud (level 0 points).
+    centroids: Vec<Vec<u32>>,
+    /// Per level: object neighbours of each object centroid, as indices into the
+    /// previous level's object points, unpadded.
+    neighbours: Vec<Vec<Vec<u32>>>,
+}
+
+impl ObjectGrouping {
+    /// `cloud` must have exactly `config.num_points` points.
+    pub fn new(config: &PointNet2Config, cloud: &[Point3<f32>]) -> Result<Self, ModelError> {
+        if cloud.len() != config.num_points {
+            return Err(ModelError::BadInput(format!(
+                "the backbone expects {} points, got {}",
+                config.num_points,
+                cloud.len()
+            )));
+        }
+        let mut centroids = Vec::new();
+        let mut neighbours = Vec::new();
+        let mut prev: Vec<u32> = (0..cloud.len() as u32).collect();
+        for l in &config.levels {
+            let prev_pts: Vec<Point3<f32>> = prev.iter().map(|&i| cloud[i as usize]).collect();
+            let fps = farthest_point_sample(&prev_pts, l.npoint);
+            let r2 = l.radius * l.radius;
+            let mut nb = Vec::with_capacity(fps.len());
+            for &c in &fps {
+                let mut out = Vec::with_capacity(l.nsample);
+                ball(&prev_pts, &prev_pts[c], r2, l.nsample, &mut out);
+                nb.push(out);
+            }
+            let cur: Vec<u32> = fps.iter().map(|&i| prev[i]).collect();
+            neighbours.push(nb);
+            centroids.push(cur.clone());
+            prev = cur;
+        }
+        Ok(Self {
+            centroids,
+            neighbours,
+        })
+    }
+}
+
+/// One sample of a batch: a cloud in the network's frame (the approach space), its
+/// grouping, and the optional prefix points.
+pub struct GroupingSample<'a> {
+    pub grouping: &'a ObjectGrouping,
+    pub cloud: &'a [Point3<f32>],
+    pub prefix: &'a [Point3<f32>],
+}
+
+/// Gather indices of one level of a batch.
+struct LevelIndices {
+    /// (M * K * S) indices of the grouped points into the flattened (M * P0, 3)
+    /// level-0 positions (prefix first, then the cloud).
+    points: Tensor,
+    /// (M * K) indices of the centroids into the same positions.
+    centres: Tensor,
+    /// (M * K * S) indices into the previous level's flattened features (level >= 1).
+    features: Option<Tensor>,
+    /// (M, K, S, 1) flag: the grouped point is a prefix point (level 0 with a prefix).
+    flag: Option<Tensor>,
+    shape: (usize, usize),
+    radius: f32,
+}
+
+/// The grouping of a batch as gather indices. Coordinates are gathered inside the
+/// network from a positions tensor, so gradients reach prefix points (gradient
+/// refinement differentiates the discriminator through the control points).
+pub struct BatchGrouping {
+    batch: usize,
+    prefix: usize,
+    num_points: usize,
+    levels: Vec<LevelIndices>,
+    /// (M * P_last) indices of the last level's points into the level-0 positions.
+    global: Tensor,
+    global_points: usize,
+}
+
+impl BatchGrouping {
+    pub fn new(
+        config: &PointNet2Config,
+        samples: &[GroupingSample<'_>],
+        device: &Device,
+    ) -> Result<Self, ModelError> {
+        let m = samples.len();
+        if m == 0 {
+            return Err(ModelError::BadInput("empty batch".into()));
+        }
+        let q = samples[0].prefix.len();
+        if samples.iter().any(|s| s.prefix.len() != q || s.cloud.len() != config.num_points) {
+            return Err(ModelError::BadInput(
+                "all samples of a batch need the same cloud size and prefix length".into(),
+            ));
+        }
+        let p0 = q + config.num_points;
+        let mut levels = Vec::new();
+        // Per sample: level-0 cloud indices of the previous level's object points.
+        let mut prev_obj: Vec<Vec<u32>> = vec![(0..config.num_points as u32).collect(); m];
+        for (li, l) in config.levels.iter().enumerate() {
+            let k = q + l.npoint;
+            let s_n = l.nsample;
+            let r2 = l.radius * l.radius;
+            let prev_p = q + prev_obj[0].len();
+            let mut pts = Vec::with_capacity(m * k * s_n);
+            let mut ctr = Vec::with_capacity(m * k);
+            let mut feat = Vec::with_capacity(if li > 0 { m * k * s_n } else { 0 });
+            let mut flag = Vec::with_capacity(if li == 0 && q > 0 { m * k * s_n } else { 0 });
+            let mut next_obj = Vec::with_capacity(m);
+            let mut group: Vec<u32> = Vec::with_capacity(s_n);
+            for (si, s) in samples.iter().enumerate() {
+                let obj = &prev_obj[si];
+                let obj_pts: Vec<Point3<f32>> = obj.iter().map(|&i| s.cloud[i as usize]).collect();
+                let centres = &s.grouping.centroids[li];
+                let base = (si * p0) as u32;
+                // Level-0 index of a previous-level point (prefix first, then objects).
+                let to_level0 = |g: u32| -> u32 {
+                    if (g as usize) < q { g } else { q as u32 + obj[g as usize - q] }
+                };
+                for c in 0..k {
+                    group.clear();
+                    let (centre, centre0) = if c < q {
+                        (s.prefix[c], c as u32)
+                    } else {
+                        let i = centres[c - q];
+                        (s.cloud[i as usize], q as u32 + i)
+                    };
+                    for (j, p) in s.prefix.iter().enumerate() {
+                        if group.len() < s_n && (p - centre).norm_squared() < r2 {
+                            group.push(j as u32);
+                        }
+                    }
+                    if c < q {
+                        let mut found = Vec::new();
+                        ball(&obj_pts, &centre, r2, s_n - group.len(), &mut found);
+                        group.extend(found.iter().map(|&i| i + q as u32));
+                    } else {
+                        for &i in &s.grouping.neighbours[li][c - q] {
+                            if group.len() >= s_n {
+                                break;
+                            }
+                            group.push(i + q as u32);
+                        }
+                    }
+                    // A centroid is itself a previous-level point; this only guards
+                    // against rounding at the radius.
+                    if group.is_empty() {
+                        group.push(if c < q { c as u32 } else { q as u32 });
+                    }
+                    let first = group[0];
+                    group.resize(s_n, first);
+                    ctr.push(base + centre0);
+                    for &g in &group {
+                        pts.push(base + to_level0(g));
+                        if li > 0 {
+                            feat.push((si * prev_p) as u32 + g);
+                        }
+                        if li == 0 && q > 0 {
+                            flag.push(if (g as usize) < q { 1f32 } else { 0.0 });
+                        }
+                    }
+                }
+                next_obj.push(centres.clone());
+            }
+            levels.push(LevelIndices {
+                points: Tensor::from_vec(pts, m * k * s_n, device)?,
+                centres: Tensor::from_vec(ctr, m * k, device)?,
+                features: if li > 0 {
+                    Some(Tensor::from_vec(feat, m * k * s_n, device)?)
+                } else {
+                    None
+                },
+                flag: if li == 0 && q > 0 {
+                    Some(Tensor::from_vec(flag, (m, k, s_n, 1), device)?)
+                } else {
+                    None
+                },
+                shape: (k, s_n),
+                radius: l.radius,
+            });
+            prev_obj = next_obj;
+        }
+        let last = q + prev_obj[0].len();
+        let mut global = Vec::with_capacity(m * last);
+        for (si, obj) in prev_obj.iter().enumerate() {
+            let base = (si * p0) as u32;
+            global.extend((0..q as u32).map(|j| base + j));
+            global.extend(obj.iter().map(|&i| base + q as u32 + i));
+        }
+        Ok(Self {
+            batch: m,
+            prefix: q,
+            num_points: config.num_points,
+            levels,
+            global: Tensor::from_vec(global, m * last, device)?,
+            global_points: last,
+        })
+    }
+
+    pub fn batch(&self) -> usize {
+        self.batch
+    }
+
+    /// The (M, P0, 3) positions tensor this grouping expects: prefix points first
+    /// (`prefix`: (M, Q, 3)), then the clouds (M, N, 3).
+    pub fn positions(&self, prefix: Option<&Tensor>, clouds: &Tensor) -> candle_core::Result<Tensor> {
+        match prefix {
+            Some(p) if self.prefix > 0 => Tensor::cat(&[p, clouds], 1),
+            _ => Ok(clouds.clone()),
+        }
+    }
+
+    /// Clouds of a batch as an (M, N, 3) tensor.
+    pub fn clouds_tensor(clouds: &[&[Point3<f32>]], device: &Device) -> candle_core::Result<Tensor> {
+        let n = clouds.first().map_or(0, |c| c.len());
+        let mut v = Vec::with_capacity(clouds.len() * n * 3);
+        for c in clouds {
+            for p in c.iter() {
+                v.extend_from_slice(&[p.x, p.y, p.z]);
+            }
+        }
+        Tensor::from_vec(v, (clouds.len(), n, 3), device)
+    }
+}
+
+/// Gripper prefix points of a batch as an (M, Q, 3) tensor.
+pub fn points_tensor(prefix: &[Vec<Point3<f32>>], device: &Device) -> candle_core::Result<Tensor> {
+    let q = prefix.first().map_or(0, |c| c.len());
+    let mut v = Vec::with_capacity(prefix.len() * q * 3);
+    for c in prefix {
+        for p in c {
+            v.extend_from_slice(&[p.x, p.y, p.z]);
+        }
+    }
+    Tensor::from_vec(v, (prefix.len(), q, 3), device)
+}
+
+/// A shared MLP applied on the last dimension (flattened to one matmul per layer).
+#[derive(Clone, Debug)]
+pub struct SharedMlp {
+    layers: Vec<Linear>,
+    /// Whether the last layer is followed by a ReLU.
+    relu_last: bool,
+}
+
+impl SharedMlp {
+    pub fn new(input: usize, widths: &[usize], relu_last: bool, vb: VarBuilder) -> candle_core::Result<Self> {
+        let mut layers = Vec::with_capacity(widths.len());
+        let mut c = input;
+        for (i, &w) in widths.iter().enumerate() {
+            layers.push(candle_nn::linear(c, w, vb.pp(i.to_string()))?);
+            c = w;
+        }
+        Ok(Self { layers, relu_last })
+    }
+
+    pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        let dims = x.dims().to_vec();
+        let rows: usize = dims[..dims.len() - 1].iter().product();
+        let mut h = x.reshape((rows, dims[dims.len() - 1]))?;
+        let n = self.layers.len();
+        for (i, l) in self.layers.iter().enumerate() {
+            h = l.forward(&h)?;
+            if i + 1 < n || self.relu_last {
+                h = h.relu()?;
+            }
+        }
+        let mut out = dims;
+        let last = out.len() - 1;
+        out[last] = h.dim(1)?;
+        h.reshape(out)
+    }
+}
+
+/// The PointNet++ backbone: per-sample features in, one global feature per sample out.
+#[derive(Clone, Debug)]
+pub struct PointNet2 {
+    config: PointNet2Config,
+    levels: Vec<SharedMlp>,
+    global: SharedMlp,
+    fc: Option<SharedMlp>,
+}
+
+impl PointNet2 {
+    /// `sample_features`: width of the per-sample vector broadcast to every input point
+    /// (z + alpha, grasp + alpha); `prefix`: whether samples carry prefix points.
+    pub fn new(
+        config: &PointNet2Config,
+        sample_features: usize,
+        prefix: bool,
+        vb: VarBuilder,
+    ) -> Result<Self, ModelError> {
+        config.validate()?;
+        let mut levels = Vec::new();
+        let mut c = 3 + usize::from(prefix) + sample_features;
+        for (i, l) in config.levels.iter().enumerate() {
+            levels.push(SharedMlp::new(c, &l.mlp, true, vb.pp(format!("sa{i}")))?);
+            c = 3 + *l.mlp.last().unwrap_or(&0);
+        }
+        if config.levels.is_empty() {
+            c = 3 + usize::from(prefix) + sample_features;
+        }
+        let global = SharedMlp::new(c, &config.global_mlp, true, vb.pp("global"))?;
+        let fc = if config.fc.is_empty() {
+            None
+        } else {
+            Some(SharedMlp::new(*config.global_mlp.last().unwrap_or(&0), &config.fc, true, vb.pp("fc"))?)
+        };
+        Ok(Self {
+            config: config.clone(),
+            levels,
+            global,
+            fc,
+        })
+    }
+
+    pub fn config(&self) -> &PointNet2Config {
+        &self.config
+    }
+
+    /// `positions`: (M, Q + N, 3) from [`BatchGrouping::positions`];
+    /// `sample_features`: (M, F), or `None` when the network was built with F = 0.
+    pub fn forward(
+        &self,
+        g: &BatchGrouping,
+        positions: &Tensor,
+        sample_features: Option<&Tensor>,
+    ) -> candle_core::Result<Tensor> {
+        let m = g.batch;
+        let p0 = g.prefix + g.num_points;
+        let flat = positions.reshape((m * p0, 3))?;
+        let mut feats: Option<Tensor> = None;
+        for (li, (mlp, idx)) in self.levels.iter().zip(&g.levels).enumerate() {
+            let (k, s) = idx.shape;
+            let grouped = flat.index_select(&idx.points, 0)?.reshape((m, k, s, 3))?;
+            let centres = flat.index_select(&idx.centres, 0)?.reshape((m, k, 1, 3))?;
+            let rel = (grouped.broadcast_sub(&centres)? * (1.0 / idx.radius as f64))?;
+            let mut parts = vec![rel];
+            if let Some(f) = &idx.flag {
+                parts.push(f.clone());
+            }
+            if li == 0 {
+                if let Some(f) = sample_features {
+                    let c = f.dim(1)?;
+                    parts.push(f.reshape((m, 1, 1, c))?.broadcast_as((m, k, s, c))?.contiguous()?);
+                }
+            } else if let (Some(prev), Some(fi)) = (&feats, &idx.features) {
+                let (_, p, c) = prev.dims3()?;
+                parts.push(prev.reshape((m * p, c))?.index_select(fi, 0)?.reshape((m, k, s, c))?);
+            }
+            let input = Tensor::cat(&parts, 3)?;
+            feats = Some(mlp.forward(&input)?.max(2)?);
+        }
+        let p = g.global_points;
+        let xyz = (flat.index_select(&g.global, 0)?.reshape((m, p, 3))? * (1.0 / self.config.global_scale as f64))?;
+        let mut parts = vec![xyz];
+        match feats {
+            Some(f) => parts.push(f),
+            None => {
+                if g.prefix > 0 {
+                    let mut flag = vec![0f32; m * p];
+                    for row in flag.chunks_mut(p) {
+                        row[..g.prefix].fill(1.0);
+                    }
+                    parts.push(Tensor::from_vec(flag, (m, p, 1), positions.device())?);
+                }
+                if let Some(f) = sample_features {
+                    let c = f.dim(1)?;
+                    parts.push(f.reshape((m, 1, c))?.broadcast_as((m, p, c))?.contiguous()?);
+                }
+            }
+        }
+        let input = Tensor::cat(&parts, 2)?;
+        let pooled = self.global.forward(&input)?.max(1)?;
+        match &self.fc {
+            Some(fc) => fc.forward(&pooled),
+            None => Ok(pooled),
+        }
+    }
+}
+
+/// Resample a cloud to exactly `n` points: farthest point sampling (repeating when the
+/// cloud is smaller). Deterministic.
+pub fn resample_cloud(cloud: &[Point3<f32>], n: usize) -> Vec<Point3<f32>> {
+    farthest_point_sample(cloud, n).into_iter().map(|i| cloud[i]).collect()
+}
+
+/// Mean of a cloud (f64 accumulation).
+pub fn centroid(cloud: &[Point3<f32>]) -> nalgebra::Vector3<f64> {
+    let mut s = nalgebra::Vector3::zeros();
+    for p in cloud {
+        s += p.coords.cast::<f64>();
+    }
+    s / cloud.len().max(1) as f64
+}

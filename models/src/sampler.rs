@@ -1,0 +1,253 @@
+//! The CAPGrasp sampler: cloud + cone in, scored grasps in the cloud's frame out.
+//!
+//! centre the cloud -> resample (FPS) -> rotate into the approach space of the cone
+//! (Eq. 2-3) -> decode n latent draws in one batched forward -> score with the
+//! discriminator -> optional refinement -> rotate back and un-centre.
+
+use std::path::Path;
+use std::time::Instant;
+
+use candle_core::{Device, Tensor};
+use nalgebra::{Point3, Vector3};
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::conditioning::{PreparedCloud, grasps_from_tensors};
+use crate::error::ModelError;
+use crate::geometry::{ApproachSpace, Cone, Grasp};
+use crate::nets::{BatchGrouping, Cvae, Discriminator, GroupingSample};
+use crate::refine::{GraspScorer, RefineConfig, gradient_ascent, metropolis_hastings};
+use crate::task::Task;
+use crate::weights;
+
+/// Most grasps one request may ask for.
+pub const MAX_GRASPS: usize = 5000;
+/// Decoder batch: bounds the memory of one forward pass.
+const CHUNK: usize = 256;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RefineMode {
+    None,
+    Unconstrained,
+    Constrained,
+    Gradient,
+}
+
+impl std::str::FromStr for RefineMode {
+    type Err = ModelError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.to_ascii_lowercase().as_str() {
+            "none" => Ok(Self::None),
+            "unconstrained" => Ok(Self::Unconstrained),
+            "constrained" => Ok(Self::Constrained),
+            "gradient" => Ok(Self::Gradient),
+            _ => Err(ModelError::BadInput(format!(
+                "unknown refinement {s:?}: use none, unconstrained, constrained or gradient"
+            ))),
+        }
+    }
+}
+
+/// A generated grasp in the frame of the input cloud.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct ScoredGrasp {
+    #[serde(flatten)]
+    pub grasp: Grasp,
+    /// Discriminator success probability.
+    pub score: f32,
+    pub in_cone: bool,
+    /// Angle between the approach and the cone axis, degrees.
+    pub cone_angle_deg: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct SampleOutput {
+    /// Sorted by score, best first.
+    pub grasps: Vec<ScoredGrasp>,
+    /// Fraction of grasps whose approach lies in the cone.
+    pub kept_ratio: f64,
+    pub elapsed_ms: f64,
+}
+
+pub struct Sampler {
+    cvae: Cvae,
+    discriminator: Discriminator,
+    device: Device,
+    pub refine: RefineConfig,
+    /// The largest alpha seen in training (radians); wider cones condition on it.
+    pub alpha_max: f64,
+}
+
+impl Sampler {
+    pub fn new(cvae: Cvae, discriminator: Discriminator, device: Device) -> Self {
+        Self {
+            cvae,
+            discriminator,
+            device,
+            refine: RefineConfig::default(),
+            alpha_max: std::f64::consts::FRAC_PI_2,
+        }
+    }
+
+    /// Load both networks from a weights directory (see [`crate::weights`]).
+    pub fn load(dir: &Path) -> Result<Self, ModelError> {
+        let device = Device::Cpu;
+        let cvae = weights::load_cvae(dir, &device)?;
+        let disc = weights::load_discriminator(dir, &device)?;
+        let mut s = Self::new(cvae, disc, device);
+        if let Ok(text) = std::fs::read_to_string(dir.join(weights::SAMPLER_CONFIG))
+            && let Ok(v) = serde_json::from_str::<serde_json::Value>(&text)
+            && let Some(a) = v.pointer("/training/alpha_max_deg").and_then(|a| a.as_f64())
+        {
+            s.alpha_max = a.to_radians();
+        }
+        Ok(s)
+    }
+
+    pub fn cvae(&self) -> &Cvae {
+        &self.cvae
+    }
+
+    pub fn discriminator(&self) -> &Discriminator {
+        &self.discriminator
+    }
+
+    /// Sample `n` grasps on `cloud` (any frame, metres) whose approach should lie in `cone`
+    /// (same frame). Deterministic for a given seed.
+    pub fn sample(
+        &self,
+        cloud: &[Point3<f32>],
+        cone: &Cone,
+        n: usize,
+        refine: RefineMode,
+        seed: u64,
+        task: &dyn Task,
+    ) -> Result<SampleOutput, ModelError> {
+        let start = Instant::now();
+        if n == 0 || n > MAX_GRASPS {
+            return Err(ModelError::BadInput(format!("the number of grasps must be in 1..={MAX_GRASPS}, got {n}")));
+        }
+        task.checkpoint(0.0, "preparing the cloud")?;
+        let space = ApproachSpace::for_cone(cone);
+        let gen_cloud = PreparedCloud::new(&self.cvae.config().backbone, cloud)?;
+        let disc_cfg = &self.discriminator.config().backbone;
+        let disc_cloud = if *disc_cfg == self.cvae.config().backbone {
+            gen_cloud.clone()
+        } else {
+            PreparedCloud::new(disc_cfg, cloud)?
+        };
+        let approach = self.generate(&gen_cloud, &space, cone.half_angle(), n, seed, task)?;
+
+        task.checkpoint(0.5, "scoring")?;
+        let disc_points = disc_cloud.in_approach_space(&space);
+        let scorer = GraspScorer {
+            discriminator: &self.discriminator,
+            cloud: &disc_points,
+            grouping: &disc_cloud.grouping,
+            device: &self.device,
+        };
+        // The same cone in the approach space: axis -y.
+        let cone_a = Cone::new(-Vector3::y(), cone.half_angle())?;
+        let sub = SubTask { task, from: 0.5, to: 0.95 };
+        let refined: Vec<(Grasp, f32)> = match refine {
+            RefineMode::None => {
+                let mut s = Vec::with_capacity(n);
+                for chunk in approach.chunks(CHUNK) {
+                    s.extend(scorer.scores(chunk)?);
+                }
+                approach.into_iter().zip(s).collect()
+            }
+            RefineMode::Unconstrained | RefineMode::Constrained => {
+                let c = (refine == RefineMode::Constrained).then_some(&cone_a);
+                metropolis_hastings(&scorer, &approach, c, &self.refine, seed ^ 0x5eed, &sub)?
+                    .into_iter()
+                    .map(|r| (r.grasp, r.score))
+                    .collect()
+            }
+            RefineMode::Gradient => gradient_ascent(&scorer, &approach, Some(&cone_a), &self.refine, &sub)?
+                .into_iter()
+                .map(|r| (r.grasp, r.score))
+                .collect(),
+        };
+        let mut grasps: Vec<ScoredGrasp> = refined
+            .iter()
+            .map(|(g, score)| {
+                let g = disc_cloud.grasp_from_approach(&space, g);
+                let v = g.approach();
+                ScoredGrasp {
+                    grasp: g,
+                    score: *score,
+                    in_cone: cone.contains(&v),
+                    cone_angle_deg: cone.angle_to(&v).to_degrees(),
+                }
+            })
+            .collect();
+        grasps.sort_by(|a, b| b.score.total_cmp(&a.score));
+        let kept = grasps.iter().filter(|g| g.in_cone).count();
+        task.checkpoint(1.0, "done")?;
+        Ok(SampleOutput {
+            kept_ratio: kept as f64 / grasps.len() as f64,
+            grasps,
+            elapsed_ms: start.elapsed().as_secs_f64() * 1e3,
+        })
+    }
+
+    /// Decode `n` grasps in the (centred) approach space.
+    pub fn generate(
+        &self,
+        cloud: &PreparedCloud,
+        space: &ApproachSpace,
+        alpha: f64,
+        n: usize,
+        seed: u64,
+        task: &dyn Task,
+    ) -> Result<Vec<Grasp>, ModelError> {
+        let points = cloud.in_approach_space(space);
+        let latent = self.cvae.config().latent;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let alpha = alpha.min(self.alpha_max) as f32;
+        let mut out = Vec::with_capacity(n);
+        let mut done = 0;
+        while done < n {
+            let m = CHUNK.min(n - done);
+            task.checkpoint(0.5 * done as f64 / n as f64, "decoding grasps")?;
+            let samples: Vec<GroupingSample<'_>> = (0..m)
+                .map(|_| GroupingSample {
+                    grouping: &cloud.grouping,
+                    cloud: &points,
+                    prefix: &[],
+                })
+                .collect();
+            let g = BatchGrouping::new(&self.cvae.config().backbone, &samples, &self.device)?;
+            let np = points.len();
+            let clouds = BatchGrouping::clouds_tensor(&[&points], &self.device)?
+                .broadcast_as((m, np, 3))?
+                .contiguous()?;
+            let z: Vec<f32> = (0..m * latent).map(|_| StandardNormal.sample(&mut rng)).collect();
+            let z = Tensor::from_vec(z, (m, latent), &self.device)?;
+            let a = Tensor::full(alpha, (m, 1), &self.device)?;
+            let d = self.cvae.decode(&g, &g.positions(None, &clouds)?, &z, &a)?;
+            out.extend(grasps_from_tensors(&d.quaternion, &d.translation)?);
+            done += m;
+        }
+        Ok(out)
+    }
+}
+
+/// Maps a sub-computation's progress into a slice of the parent's.
+struct SubTask<'a> {
+    task: &'a dyn Task,
+    from: f64,
+    to: f64,
+}
+
+impl Task for SubTask<'_> {
+    fn progress(&self, fraction: f64, message: &str) {
+        self.task.progress(self.from + (self.to - self.from) * fraction.clamp(0.0, 1.0), message);
+    }
+    fn is_cancelled(&self) -> bool {
+        self.task.is_cancelled()
+    }
+}
