@@ -1,0 +1,370 @@
+//! The analytic stage on parry3d: open-gripper collision (surface intersection plus
+//! containment), closing to first contact with a ray grid over each pad, and the
+//! antipodal friction-cone test.
+
+use capgrasp_models::Gripper;
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use parry3d::math::{Pose, Vector};
+use parry3d::query::{PointQuery, Ray, RayCast, intersection_test};
+use parry3d::shape::{Cuboid, TriMesh};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use crate::config::AnalyticConfig;
+use crate::convert;
+use crate::mesh::{Environment, ObjectMesh};
+
+/// A part of the open gripper.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Part {
+    Palm,
+    /// The finger on the gripper's +x side.
+    FingerPlus,
+    /// The finger on the gripper's -x side.
+    FingerMinus,
+}
+
+/// One finger's contact after closing, in the object frame.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Contact {
+    /// +1 for the +x finger, -1 for the -x finger.
+    pub side: i8,
+    /// Mean of the contact patch's ray hits.
+    pub point: [f64; 3],
+    /// Outward surface normal averaged over the patch.
+    pub normal: [f64; 3],
+    /// Rays of the pad grid that landed in the patch.
+    pub rays: usize,
+}
+
+/// What the analytic stage concluded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum AnalyticVerdict {
+    /// The open gripper touches (or is inside) the object or the environment.
+    Collision { part: Part, environment: bool },
+    /// Closing met nothing between the pads.
+    Empty,
+    /// Both pads touch but the antipodal condition fails at the configured friction.
+    NoForceClosure,
+    /// Collision-free, both pads touch, antipodal at the configured friction.
+    Pass,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AnalyticResult {
+    pub verdict: AnalyticVerdict,
+    pub contacts: Vec<Contact>,
+    /// Distance between the pads once both touch, m.
+    pub closing_width: Option<f64>,
+    /// Smallest friction coefficient at which the contacts are antipodal.
+    pub min_mu: Option<f64>,
+    /// The smallest value of the configured sweep at which they are (graspnetAPI style).
+    pub min_mu_grid: Option<f64>,
+    /// Robust friction margin in [0, 1]: mean of max(0, 1 - min_mu / mu) over the grasp
+    /// and its perturbed copies (0 where a copy closes on nothing).
+    pub quality: f64,
+}
+
+impl AnalyticResult {
+    pub fn passed(&self) -> bool {
+        self.verdict == AnalyticVerdict::Pass
+    }
+
+    /// Collision-free and closing on something (the gate in front of physics).
+    pub fn closes_on_object(&self) -> bool {
+        matches!(
+            self.verdict,
+            AnalyticVerdict::Pass | AnalyticVerdict::NoForceClosure
+        )
+    }
+}
+
+/// The open gripper's collision boxes and pad ray grids, in the gripper frame (f32).
+#[derive(Clone, Debug)]
+pub struct HandGeometry {
+    parts: [(Part, Pose, Cuboid); 3],
+    /// Ray origins on the +x pad and the -x pad.
+    pads: [Vec<Vector>; 2],
+    opening: f32,
+}
+
+impl HandGeometry {
+    pub fn new(gripper: &Gripper, cfg: &AnalyticConfig) -> Self {
+        let m = cfg.collision_margin;
+        let cuboid = |b: &capgrasp_models::gripper::BoxShape| {
+            let h = b.half_extents;
+            (
+                Pose::from_translation(Vector::new(
+                    b.center[0] as f32,
+                    b.center[1] as f32,
+                    b.center[2] as f32,
+                )),
+                Cuboid::new(Vector::new(
+                    (h[0] + m).max(1e-4) as f32,
+                    (h[1] + m).max(1e-4) as f32,
+                    (h[2] + m).max(1e-4) as f32,
+                )),
+            )
+        };
+        let opening = gripper.max_opening;
+        let (palm_pose, palm) = cuboid(&gripper.palm);
+        let (fp_pose, fp) = cuboid(&gripper.finger_box(1.0, opening));
+        let (fm_pose, fm) = cuboid(&gripper.finger_box(-1.0, opening));
+        let f = &gripper.finger;
+        let [ny, nz] = cfg.ray_grid;
+        let lerp = |a: f64, b: f64, i: usize, n: usize| {
+            if n == 1 {
+                (a + b) / 2.0
+            } else {
+                a + (b - a) * i as f64 / (n - 1) as f64
+            }
+        };
+        // Keep the outermost rays slightly inside the pad so edge-on contacts count.
+        let inset_y = f.half_width * 0.9;
+        let pad = |side: f64| {
+            let mut v = Vec::with_capacity(ny * nz);
+            for iz in 0..nz {
+                for iy in 0..ny {
+                    v.push(Vector::new(
+                        (side * opening / 2.0) as f32,
+                        lerp(-inset_y, inset_y, iy, ny) as f32,
+                        lerp(f.pad_z_min, f.pad_z_max - 0.002, iz, nz) as f32,
+                    ));
+                }
+            }
+            v
+        };
+        Self {
+            parts: [
+                (Part::Palm, palm_pose, palm),
+                (Part::FingerPlus, fp_pose, fp),
+                (Part::FingerMinus, fm_pose, fm),
+            ],
+            pads: [pad(1.0), pad(-1.0)],
+            opening: opening as f32,
+        }
+    }
+}
+
+fn part_collides(mesh: &TriMesh, pose: &Pose, cuboid: &Cuboid, contained: bool) -> bool {
+    let hit = intersection_test(pose, cuboid, &Pose::IDENTITY, mesh)
+        .map(|i| i.intersecting)
+        .unwrap_or(true);
+    if hit {
+        return true;
+    }
+    // A surface test misses a box wholly inside the object, or an object wholly
+    // inside the box: check one point of each against the other.
+    if contained {
+        if mesh.contains_local_point(pose.translation) {
+            return true;
+        }
+        if let Some(v) = mesh.vertices().first() {
+            let local = pose.inverse_transform_point(*v);
+            if local.abs().cmplt(cuboid.half_extents).all() {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+/// The open gripper at `pose` against the object and environment.
+pub fn collision(
+    object: &ObjectMesh,
+    environment: Option<&Environment>,
+    hand: &HandGeometry,
+    pose: &Pose,
+) -> Option<AnalyticVerdict> {
+    for (part, local, cuboid) in &hand.parts {
+        let world = *pose * *local;
+        if part_collides(object.trimesh(), &world, cuboid, true) {
+            return Some(AnalyticVerdict::Collision {
+                part: *part,
+                environment: false,
+            });
+        }
+        if let Some(env) = environment
+            && part_collides(env.trimesh(), &world, cuboid, false)
+        {
+            return Some(AnalyticVerdict::Collision {
+                part: *part,
+                environment: true,
+            });
+        }
+    }
+    None
+}
+
+/// First contact of each pad when closing; `None` when a side meets nothing.
+struct Closing {
+    contacts: [Contact; 2],
+    width: f64,
+}
+
+fn close(object: &ObjectMesh, hand: &HandGeometry, pose: &Pose, tolerance: f32) -> Option<Closing> {
+    let mesh = object.trimesh();
+    let mut out: [Option<Contact>; 2] = [None, None];
+    let mut dist = [0.0f32; 2];
+    let mut hits: Vec<(f32, Vector, Vector)> = Vec::with_capacity(hand.pads[0].len());
+    for (k, side) in [1.0f32, -1.0].into_iter().enumerate() {
+        let dir = pose.rotation * Vector::new(-side, 0.0, 0.0);
+        hits.clear();
+        for o in &hand.pads[k] {
+            let ray = Ray::new(pose.transform_point(*o), dir);
+            if let Some(h) = mesh.cast_local_ray_and_get_normal(&ray, hand.opening, true) {
+                // Rays start outside, so the hit enters the surface: orient the normal
+                // outward (against the ray) whatever the triangle winding.
+                let n = if h.normal.dot(dir) > 0.0 {
+                    -h.normal
+                } else {
+                    h.normal
+                };
+                hits.push((h.time_of_impact, ray.point_at(h.time_of_impact), n));
+            }
+        }
+        let first = hits.iter().map(|h| h.0).fold(f32::INFINITY, f32::min);
+        if !first.is_finite() {
+            return None;
+        }
+        let (mut p, mut n, mut count) = (Vector::ZERO, Vector::ZERO, 0usize);
+        for h in hits.iter().filter(|h| h.0 <= first + tolerance) {
+            p += h.1;
+            n += h.2;
+            count += 1;
+        }
+        p /= count as f32;
+        let n = n.normalize_or(-dir);
+        dist[k] = first;
+        out[k] = Some(Contact {
+            side: side as i8,
+            point: [p.x as f64, p.y as f64, p.z as f64],
+            normal: [n.x as f64, n.y as f64, n.z as f64],
+            rays: count,
+        });
+    }
+    let width = (hand.opening - dist[0] - dist[1]) as f64;
+    Some(Closing {
+        contacts: [out[0]?, out[1]?],
+        width,
+    })
+}
+
+/// Smallest mu for which two contacts are antipodal: the line between them must lie in
+/// both friction cones (graspnetAPI / Dex-Net's two-contact force closure).
+pub fn antipodal_min_mu(plus: &Contact, minus: &Contact, closing_axis: &Vector3<f64>) -> f64 {
+    let pp = Vector3::from(plus.point);
+    let pm = Vector3::from(minus.point);
+    let d = pp - pm;
+    let u = if d.norm() > 1e-6 {
+        d.normalize()
+    } else {
+        *closing_axis
+    };
+    let np = Vector3::from(plus.normal);
+    let nm = Vector3::from(minus.normal);
+    // Inward normal at the + contact is -np, the squeeze there pushes along -u.
+    let cos_p = np.dot(&u).clamp(-1.0, 1.0);
+    let cos_m = (-nm).dot(&u).clamp(-1.0, 1.0);
+    let cos = cos_p.min(cos_m);
+    if cos <= 1e-9 {
+        return f64::INFINITY;
+    }
+    let angle = cos.acos();
+    angle.tan()
+}
+
+/// Runs the whole analytic stage for one grasp (pose of the gripper in the object frame).
+pub fn analyze(
+    object: &ObjectMesh,
+    environment: Option<&Environment>,
+    hand: &HandGeometry,
+    cfg: &AnalyticConfig,
+    grasp: &Isometry3<f64>,
+    seed: u64,
+) -> AnalyticResult {
+    let pose = convert::pose(grasp);
+    let mut result = AnalyticResult {
+        verdict: AnalyticVerdict::Empty,
+        contacts: Vec::new(),
+        closing_width: None,
+        min_mu: None,
+        min_mu_grid: None,
+        quality: 0.0,
+    };
+    if let Some(v) = collision(object, environment, hand, &pose) {
+        result.verdict = v;
+        return result;
+    }
+    let tol = cfg.contact_tolerance as f32;
+    let Some(closing) = close(object, hand, &pose, tol) else {
+        return result;
+    };
+    if closing.width < cfg.min_closing_width {
+        return result;
+    }
+    let axis = grasp.rotation * Vector3::x();
+    let mu = antipodal_min_mu(&closing.contacts[0], &closing.contacts[1], &axis);
+    result.contacts = closing.contacts.to_vec();
+    result.closing_width = Some(closing.width);
+    result.min_mu = mu.is_finite().then_some(mu);
+    result.min_mu_grid = cfg.mu_sweep.iter().copied().find(|&m| m >= mu);
+    result.verdict = if mu <= cfg.friction {
+        AnalyticVerdict::Pass
+    } else {
+        AnalyticVerdict::NoForceClosure
+    };
+    let margin = |mu: f64| (1.0 - mu / cfg.friction).max(0.0);
+    let mut total = margin(mu);
+    if cfg.quality_samples > 0 {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let pos = Normal::new(0.0, 0.002).expect("valid sigma");
+        let rot = Normal::new(0.0, 3f64.to_radians()).expect("valid sigma");
+        for _ in 0..cfg.quality_samples {
+            let dt = Vector3::new(
+                pos.sample(&mut rng),
+                pos.sample(&mut rng),
+                pos.sample(&mut rng),
+            );
+            let dr = Vector3::new(
+                rot.sample(&mut rng),
+                rot.sample(&mut rng),
+                rot.sample(&mut rng),
+            );
+            let center = Vector3::new(0.0, 0.0, (cfg_pad_center(hand)) as f64);
+            // Perturb about the grasp centre, not the hand base, so rotations do not
+            // sweep the pads centimetres away.
+            let local =
+                Isometry3::from_parts(
+                    Translation3::from(dt + center),
+                    UnitQuaternion::from_scaled_axis(dr),
+                ) * Isometry3::from_parts(Translation3::from(-center), UnitQuaternion::identity());
+            let p = convert::pose(&(grasp * local));
+            if let Some(c) = close(object, hand, &p, tol) {
+                let axis = (grasp * local).rotation * Vector3::x();
+                total += margin(antipodal_min_mu(&c.contacts[0], &c.contacts[1], &axis));
+            }
+        }
+    }
+    result.quality = total / (cfg.quality_samples + 1) as f64;
+    result
+}
+
+fn cfg_pad_center(hand: &HandGeometry) -> f32 {
+    let pad = &hand.pads[0];
+    let (lo, hi) = pad
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v.z), hi.max(v.z))
+        });
+    (lo + hi) / 2.0
+}
+
+/// The grasp centre (between the pads) of a grasp, object frame: handy for reports.
+pub fn grasp_center(gripper: &Gripper, grasp: &Isometry3<f64>) -> Point3<f64> {
+    grasp * gripper.grasp_center()
+}

@@ -1,0 +1,292 @@
+//! Every parameter of an evaluation, with documented defaults (serde: missing fields
+//! take the default, so `{}` is the default config).
+
+use capgrasp_models::Gripper;
+use serde::{Deserialize, Serialize};
+
+use crate::error::SimError;
+
+/// Which stages judge the grasps.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stage {
+    /// parry3d only: collision, contacts, friction cone.
+    Analytic,
+    /// rapier3d for every collision-free grasp that closes on something.
+    Physics,
+    /// Analytic first; grasps that pass it (or only its collision and contact tests,
+    /// see [`EvalConfig::physics_needs_friction`]) go on to physics.
+    #[default]
+    Both,
+}
+
+/// Gravity during the physics protocol.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "mode")]
+pub enum GravityMode {
+    /// No gravity at any time (the shake alone tests the grasp), as several Isaac Gym
+    /// evaluators and ACRONYM-style checks do.
+    Off,
+    /// The paper's protocol: off while closing, then this acceleration (object frame,
+    /// m/s^2) during hold and shake.
+    AfterClosing { vector: [f64; 3] },
+}
+
+impl Default for GravityMode {
+    fn default() -> Self {
+        GravityMode::AfterClosing {
+            vector: [0.0, 0.0, -9.81],
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AnalyticConfig {
+    /// Rays across each pad: (along y, along z). Default 5 x 9.
+    pub ray_grid: [usize; 2],
+    /// Rays that land within this distance (m) of the first contact form the contact
+    /// patch (pad and object compliance). Default 0.002.
+    pub contact_tolerance: f64,
+    /// Friction coefficient of the antipodal test. Default 1.0 (ACRONYM's).
+    pub friction: f64,
+    /// The friction values swept for `min_mu_grid`, ascending. Default 0.2, 0.4 .. 1.2
+    /// as graspnetAPI does.
+    pub mu_sweep: Vec<f64>,
+    /// The open gripper may come this close (m) to the object without counting as a
+    /// collision: negative values shrink the gripper. Default 0.0.
+    pub collision_margin: f64,
+    /// Perturbed copies of each grasp for the robust quality (position sigma 2 mm,
+    /// rotation sigma 3 degrees). Default 8; 0 makes the quality the single-grasp margin.
+    pub quality_samples: usize,
+    /// Narrowest closing width (m) treated as a real grasp: closing below it means the
+    /// fingers met (almost) nothing. Default 0.001.
+    pub min_closing_width: f64,
+}
+
+impl Default for AnalyticConfig {
+    fn default() -> Self {
+        Self {
+            ray_grid: [5, 9],
+            contact_tolerance: 0.002,
+            friction: 1.0,
+            mu_sweep: vec![0.2, 0.4, 0.6, 0.8, 1.0, 1.2],
+            collision_margin: 0.0,
+            quality_samples: 8,
+            min_closing_width: 0.001,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PhysicsConfig {
+    /// Time step, s. Default 1/240.
+    pub dt: f64,
+    /// rapier's `length_unit`: the typical object size in metres (sets the allowed
+    /// penetration and sleep thresholds). Default 0.1.
+    pub length_unit: f64,
+    /// Solver iterations per step. Default 4.
+    pub solver_iterations: usize,
+    /// Natural frequency of rapier's soft contacts, Hz. Stiffer than rapier's default
+    /// (30) so that a 70 N squeeze does not push the pads into a light object. Default 240.
+    pub contact_frequency: f64,
+    /// Damping ratio of the soft contacts. Default 10 (rapier's).
+    pub contact_damping_ratio: f64,
+    /// Grip force per finger, N. Default 70 (Franka's continuous force).
+    pub grip_force: f64,
+    /// Closing speed target of each finger, m/s. Default 0.1.
+    pub closing_speed: f64,
+    /// Once closed, the fingers hold position like Franka's coupled fingers: each is a
+    /// spring of this stiffness (N/m) pre-loaded to the grip force, around the closed
+    /// midpoint, so the object cannot drag both fingers sideways. Default 20000.
+    pub hold_stiffness: f64,
+    /// Maximum closing time, s; closing also ends once the fingers stop. Default 0.5.
+    pub close_time: f64,
+    /// Object density, kg/m^3. Default 150 (ACRONYM).
+    pub density: f64,
+    /// Friction coefficient of object and fingers. Default 1.0 (ACRONYM).
+    pub friction: f64,
+    /// Mass of each finger, kg. Default 0.05.
+    pub finger_mass: f64,
+    pub gravity: GravityMode,
+    /// Hold with gravity (if any) before shaking, s. Default 0.25.
+    pub hold_time: f64,
+    /// Linear shake: acceleration magnitude (m/s^2) of the hand along its -approach
+    /// (pulling the object away from the palm side it rests on), accelerating for
+    /// half the phase and braking for the other half. Default 10.
+    pub shake_linear_accel: f64,
+    /// Linear shake duration, s. Default 0.3.
+    pub shake_linear_time: f64,
+    /// Angular shake: angular acceleration (rad/s^2) about the hand's y axis through
+    /// the grasp centre, accelerating then braking. Default 40.
+    pub shake_angular_accel: f64,
+    /// Angular shake duration, s. Default 0.3.
+    pub shake_angular_time: f64,
+    /// Success needs the object's centre of mass to have moved less than this
+    /// relative to the hand since the fingers closed, m. Default 0.03.
+    pub max_slip: f64,
+    /// The object is lost (early exit) once it is this far from the hand's grasp
+    /// centre, m. Default 0.15.
+    pub lost_distance: f64,
+    /// Record poses every this many steps when a replay is asked for. Default 4.
+    pub record_every: usize,
+}
+
+impl Default for PhysicsConfig {
+    fn default() -> Self {
+        Self {
+            dt: 1.0 / 240.0,
+            length_unit: 0.1,
+            solver_iterations: 4,
+            contact_frequency: 240.0,
+            contact_damping_ratio: 10.0,
+            grip_force: 70.0,
+            closing_speed: 0.1,
+            hold_stiffness: 20000.0,
+            close_time: 0.5,
+            density: 150.0,
+            friction: 1.0,
+            finger_mass: 0.05,
+            gravity: GravityMode::default(),
+            hold_time: 0.25,
+            shake_linear_accel: 10.0,
+            shake_linear_time: 0.3,
+            shake_angular_accel: 40.0,
+            shake_angular_time: 0.3,
+            max_slip: 0.03,
+            lost_distance: 0.15,
+            record_every: 4,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EvalConfig {
+    pub stage: Stage,
+    /// With [`Stage::Both`], whether a grasp must also pass the analytic friction test
+    /// to go on to physics (false: only collision and contact tests gate it). Default false.
+    pub physics_needs_friction: bool,
+    pub gripper: Gripper,
+    pub analytic: AnalyticConfig,
+    pub physics: PhysicsConfig,
+    /// Seed of the quality perturbations; outcomes are a pure function of
+    /// (object, grasp, config, seed), whatever the thread count.
+    pub seed: u64,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self {
+            stage: Stage::Both,
+            physics_needs_friction: false,
+            gripper: Gripper::franka_panda(),
+            analytic: AnalyticConfig::default(),
+            physics: PhysicsConfig::default(),
+            seed: 0,
+        }
+    }
+}
+
+impl EvalConfig {
+    pub fn validate(&self) -> Result<(), SimError> {
+        let a = &self.analytic;
+        let p = &self.physics;
+        let bad = |m: &str| Err(SimError::InvalidConfig(m.to_string()));
+        if a.ray_grid.iter().any(|&n| n == 0 || n > 64) {
+            return bad("analytic.ray_grid entries must be in 1..=64");
+        }
+        if !(a.contact_tolerance >= 0.0 && a.contact_tolerance < 0.05) {
+            return bad("analytic.contact_tolerance must be in [0, 0.05) m");
+        }
+        if !(a.friction > 0.0 && a.friction.is_finite()) {
+            return bad("analytic.friction must be positive");
+        }
+        if a.mu_sweep.iter().any(|m| !(*m > 0.0 && m.is_finite()))
+            || a.mu_sweep.windows(2).any(|w| w[0] >= w[1])
+        {
+            return bad("analytic.mu_sweep must be positive and strictly ascending");
+        }
+        if !a.collision_margin.is_finite() || a.collision_margin.abs() > 0.02 {
+            return bad("analytic.collision_margin must be within +-0.02 m");
+        }
+        if a.quality_samples > 256 {
+            return bad("analytic.quality_samples must be at most 256");
+        }
+        let positive = [
+            ("physics.dt", p.dt),
+            ("physics.length_unit", p.length_unit),
+            ("physics.contact_frequency", p.contact_frequency),
+            ("physics.contact_damping_ratio", p.contact_damping_ratio),
+            ("physics.grip_force", p.grip_force),
+            ("physics.closing_speed", p.closing_speed),
+            ("physics.hold_stiffness", p.hold_stiffness),
+            ("physics.close_time", p.close_time),
+            ("physics.density", p.density),
+            ("physics.finger_mass", p.finger_mass),
+            ("physics.max_slip", p.max_slip),
+            ("physics.lost_distance", p.lost_distance),
+        ];
+        for (name, v) in positive {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(SimError::InvalidConfig(format!(
+                    "{name} must be positive, got {v}"
+                )));
+            }
+        }
+        let non_negative = [
+            ("physics.friction", p.friction),
+            ("physics.hold_time", p.hold_time),
+            ("physics.shake_linear_accel", p.shake_linear_accel),
+            ("physics.shake_linear_time", p.shake_linear_time),
+            ("physics.shake_angular_accel", p.shake_angular_accel),
+            ("physics.shake_angular_time", p.shake_angular_time),
+        ];
+        for (name, v) in non_negative {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(SimError::InvalidConfig(format!(
+                    "{name} must be >= 0, got {v}"
+                )));
+            }
+        }
+        if p.dt > 0.02 {
+            return bad("physics.dt must be at most 0.02 s");
+        }
+        if p.solver_iterations == 0 || p.solver_iterations > 64 {
+            return bad("physics.solver_iterations must be in 1..=64");
+        }
+        let total = p.close_time + p.hold_time + p.shake_linear_time + p.shake_angular_time;
+        if total / p.dt > 1e5 {
+            return bad("the protocol is longer than 100,000 steps");
+        }
+        if let GravityMode::AfterClosing { vector } = p.gravity
+            && vector.iter().any(|v| !v.is_finite())
+        {
+            return bad("physics.gravity.vector must be finite");
+        }
+        if p.record_every == 0 {
+            return bad("physics.record_every must be at least 1");
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_json_is_the_default_and_typos_are_rejected() {
+        let c: EvalConfig = serde_json::from_str("{}").unwrap();
+        assert_eq!(c, EvalConfig::default());
+        c.validate().unwrap();
+        assert!(serde_json::from_str::<EvalConfig>(r#"{"physics":{"grip_forse":3}}"#).is_err());
+        let mut bad = EvalConfig::default();
+        bad.physics.dt = 0.0;
+        assert!(bad.validate().is_err());
+        let g: EvalConfig =
+            serde_json::from_str(r#"{"physics":{"gravity":{"mode":"off"}}}"#).unwrap();
+        assert_eq!(g.physics.gravity, GravityMode::Off);
+    }
+}

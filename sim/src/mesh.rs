@@ -1,0 +1,327 @@
+//! The object to grasp (and an optional environment such as a table or a shelf) as
+//! parry3d triangle meshes.
+
+use std::sync::{Arc, OnceLock};
+
+use nalgebra::{Point3, Vector3};
+use parry3d::math::{Pose, Vector};
+use parry3d::query::PointQuery;
+use parry3d::shape::{SharedShape, TriMesh, TriMeshFlags};
+
+use crate::convert;
+use crate::error::SimError;
+
+/// Convex pieces of an object for the physics stage, in the object frame.
+pub type ConvexPieces = Vec<(Pose, SharedShape)>;
+
+/// Triangle soup checks shared by the object and the environment.
+fn build_trimesh(
+    vertices: &[Point3<f64>],
+    triangles: &[[u32; 3]],
+    flags: TriMeshFlags,
+) -> Result<TriMesh, SimError> {
+    if vertices.is_empty() || triangles.is_empty() {
+        return Err(SimError::InvalidMesh("the mesh has no triangles".into()));
+    }
+    if let Some(v) = vertices
+        .iter()
+        .find(|v| !v.coords.iter().all(|c| c.is_finite()))
+    {
+        return Err(SimError::InvalidMesh(format!("vertex {v} is not finite")));
+    }
+    let n = vertices.len() as u32;
+    if let Some(t) = triangles.iter().find(|t| t.iter().any(|&i| i >= n)) {
+        return Err(SimError::InvalidMesh(format!(
+            "triangle {t:?} refers to a vertex beyond the {n} given"
+        )));
+    }
+    let extent = bounds(vertices)
+        .map(|(lo, hi)| (hi - lo).norm())
+        .unwrap_or(0.0);
+    if !(extent > 1e-5) {
+        return Err(SimError::InvalidMesh(
+            "the mesh is degenerate (no extent)".into(),
+        ));
+    }
+    if extent > 10.0 {
+        return Err(SimError::InvalidMesh(format!(
+            "the mesh is {extent:.1} m across: is the scale (metres per unit) right?"
+        )));
+    }
+    let verts: Vec<Vector> = vertices.iter().map(convert::point).collect();
+    TriMesh::with_flags(verts, triangles.to_vec(), flags)
+        .map_err(|e| SimError::InvalidMesh(format!("{e:?}")))
+}
+
+fn bounds(vertices: &[Point3<f64>]) -> Option<(Point3<f64>, Point3<f64>)> {
+    let first = *vertices.first()?;
+    Some(
+        vertices
+            .iter()
+            .fold((first, first), |(lo, hi), v| (lo.inf(v), hi.sup(v))),
+    )
+}
+
+/// A watertight-ish object mesh in metres, in the object frame the grasps refer to.
+#[derive(Clone)]
+pub struct ObjectMesh {
+    trimesh: Arc<TriMesh>,
+    vertices: Arc<Vec<Point3<f64>>>,
+    triangles: Arc<Vec<[u32; 3]>>,
+    lower: Point3<f64>,
+    upper: Point3<f64>,
+    pieces: Arc<OnceLock<ConvexPieces>>,
+}
+
+impl std::fmt::Debug for ObjectMesh {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ObjectMesh")
+            .field("vertices", &self.vertices.len())
+            .field("triangles", &self.triangles.len())
+            .field("lower", &self.lower)
+            .field("upper", &self.upper)
+            .finish()
+    }
+}
+
+impl ObjectMesh {
+    /// Builds the BVH with oriented pseudo-normals (for containment) and merged
+    /// duplicate vertices (OBJ/STL files often repeat them per face).
+    pub fn new(vertices: Vec<Point3<f64>>, triangles: Vec<[u32; 3]>) -> Result<Self, SimError> {
+        let flags = TriMeshFlags::ORIENTED | TriMeshFlags::MERGE_DUPLICATE_VERTICES;
+        let trimesh = build_trimesh(&vertices, &triangles, flags)?;
+        let (lower, upper) = bounds(&vertices).expect("checked non-empty");
+        Ok(Self {
+            trimesh: Arc::new(trimesh),
+            vertices: Arc::new(vertices),
+            triangles: Arc::new(triangles),
+            lower,
+            upper,
+            pieces: Arc::new(OnceLock::new()),
+        })
+    }
+
+    /// Same as [`ObjectMesh::new`] with every vertex multiplied by `scale` (metres per unit).
+    pub fn scaled(
+        vertices: &[Point3<f64>],
+        triangles: Vec<[u32; 3]>,
+        scale: f64,
+    ) -> Result<Self, SimError> {
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(SimError::InvalidMesh(format!(
+                "scale {scale} must be a positive number"
+            )));
+        }
+        Self::new(
+            vertices
+                .iter()
+                .map(|v| Point3::from(v.coords * scale))
+                .collect(),
+            triangles,
+        )
+    }
+
+    /// An axis-aligned box centred at `center` (handy for tests and calibration).
+    pub fn cuboid(center: Point3<f64>, half_extents: Vector3<f64>) -> Result<Self, SimError> {
+        let (vertices, triangles) = box_triangles(center, half_extents);
+        Self::new(vertices, triangles)
+    }
+
+    /// A UV sphere.
+    pub fn sphere(
+        center: Point3<f64>,
+        radius: f64,
+        rings: usize,
+        segments: usize,
+    ) -> Result<Self, SimError> {
+        let (vertices, triangles) = sphere_triangles(center, radius, rings.max(3), segments.max(4));
+        Self::new(vertices, triangles)
+    }
+
+    pub fn trimesh(&self) -> &TriMesh {
+        &self.trimesh
+    }
+
+    pub fn vertices(&self) -> &[Point3<f64>] {
+        &self.vertices
+    }
+
+    pub fn triangles(&self) -> &[[u32; 3]] {
+        &self.triangles
+    }
+
+    /// Axis-aligned bounds (lower, upper) in metres.
+    pub fn bounds(&self) -> (Point3<f64>, Point3<f64>) {
+        (self.lower, self.upper)
+    }
+
+    /// Whether a point (object frame) lies inside the closed surface.
+    pub fn contains(&self, p: &Point3<f64>) -> bool {
+        self.trimesh.contains_local_point(convert::point(p))
+    }
+
+    /// Convex pieces for the physics stage, computed once (VHACD) and shared.
+    /// Falls back to the convex hull if the decomposition yields nothing.
+    pub fn convex_pieces(&self) -> &ConvexPieces {
+        self.pieces.get_or_init(|| {
+            let verts: Vec<Vector> = self.trimesh.vertices().to_vec();
+            let idx = self.trimesh.indices().to_vec();
+            let params = parry3d::transformation::vhacd::VHACDParameters {
+                max_convex_hulls: 32,
+                ..Default::default()
+            };
+            let shape = SharedShape::convex_decomposition_with_params(&verts, &idx, &params);
+            let mut pieces: ConvexPieces = shape
+                .as_compound()
+                .map(|c| c.shapes().to_vec())
+                .unwrap_or_default();
+            if pieces.is_empty()
+                && let Some(hull) = SharedShape::convex_hull(&verts)
+            {
+                pieces.push((Pose::IDENTITY, hull));
+            }
+            pieces
+        })
+    }
+}
+
+/// Static geometry around the object (a table top, a shelf): the open gripper must not
+/// touch it, and in the physics stage it is a fixed body.
+#[derive(Clone)]
+pub struct Environment {
+    trimesh: Arc<TriMesh>,
+}
+
+impl std::fmt::Debug for Environment {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Environment")
+            .field("triangles", &self.trimesh.indices().len())
+            .finish()
+    }
+}
+
+impl Environment {
+    pub fn new(vertices: Vec<Point3<f64>>, triangles: Vec<[u32; 3]>) -> Result<Self, SimError> {
+        let trimesh = build_trimesh(
+            &vertices,
+            &triangles,
+            TriMeshFlags::MERGE_DUPLICATE_VERTICES,
+        )?;
+        Ok(Self {
+            trimesh: Arc::new(trimesh),
+        })
+    }
+
+    /// A horizontal table top (z up) of the given half size whose top face is at `top_z`.
+    pub fn table(top_z: f64, half_size: f64) -> Result<Self, SimError> {
+        let (v, t) = box_triangles(
+            Point3::new(0.0, 0.0, top_z - 0.01),
+            Vector3::new(half_size, half_size, 0.01),
+        );
+        Self::new(v, t)
+    }
+
+    pub fn trimesh(&self) -> &TriMesh {
+        &self.trimesh
+    }
+}
+
+/// Outward-facing (counter-clockwise seen from outside) box triangles.
+pub fn box_triangles(c: Point3<f64>, h: Vector3<f64>) -> (Vec<Point3<f64>>, Vec<[u32; 3]>) {
+    let mut v = Vec::with_capacity(8);
+    for i in 0..8u32 {
+        let sx = if i & 1 == 0 { -1.0 } else { 1.0 };
+        let sy = if i & 2 == 0 { -1.0 } else { 1.0 };
+        let sz = if i & 4 == 0 { -1.0 } else { 1.0 };
+        v.push(c + Vector3::new(sx * h.x, sy * h.y, sz * h.z));
+    }
+    let t = vec![
+        [0, 2, 1],
+        [1, 2, 3], // -z
+        [4, 5, 6],
+        [5, 7, 6], // +z
+        [0, 1, 4],
+        [1, 5, 4], // -y
+        [2, 6, 3],
+        [3, 6, 7], // +y
+        [0, 4, 2],
+        [2, 4, 6], // -x
+        [1, 3, 5],
+        [3, 7, 5], // +x
+    ];
+    (v, t)
+}
+
+/// Outward-facing UV sphere triangles.
+pub fn sphere_triangles(
+    c: Point3<f64>,
+    r: f64,
+    rings: usize,
+    segments: usize,
+) -> (Vec<Point3<f64>>, Vec<[u32; 3]>) {
+    use std::f64::consts::PI;
+    let mut v = vec![c + Vector3::new(0.0, 0.0, r)];
+    for i in 1..rings {
+        let theta = PI * i as f64 / rings as f64;
+        for j in 0..segments {
+            let phi = 2.0 * PI * j as f64 / segments as f64;
+            v.push(
+                c + r * Vector3::new(
+                    theta.sin() * phi.cos(),
+                    theta.sin() * phi.sin(),
+                    theta.cos(),
+                ),
+            );
+        }
+    }
+    v.push(c + Vector3::new(0.0, 0.0, -r));
+    let bottom = (v.len() - 1) as u32;
+    let ring = |i: usize, j: usize| (1 + (i - 1) * segments + j % segments) as u32;
+    let mut t = Vec::new();
+    for j in 0..segments {
+        t.push([0, ring(1, j), ring(1, j + 1)]);
+        t.push([bottom, ring(rings - 1, j + 1), ring(rings - 1, j)]);
+    }
+    for i in 1..rings - 1 {
+        for j in 0..segments {
+            let (a, b, cc, d) = (
+                ring(i, j),
+                ring(i, j + 1),
+                ring(i + 1, j),
+                ring(i + 1, j + 1),
+            );
+            t.push([a, cc, b]);
+            t.push([b, cc, d]);
+        }
+    }
+    (v, t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn containment_inside_and_outside() {
+        let m = ObjectMesh::cuboid(Point3::origin(), Vector3::new(0.02, 0.03, 0.04)).unwrap();
+        assert!(m.contains(&Point3::new(0.01, 0.0, 0.0)));
+        assert!(!m.contains(&Point3::new(0.03, 0.0, 0.0)));
+        let s = ObjectMesh::sphere(Point3::origin(), 0.05, 12, 16).unwrap();
+        assert!(s.contains(&Point3::new(0.0, 0.0, 0.04)));
+        assert!(!s.contains(&Point3::new(0.0, 0.0, 0.06)));
+    }
+
+    #[test]
+    fn rejects_bad_meshes() {
+        assert!(ObjectMesh::new(vec![], vec![]).is_err());
+        let v = vec![
+            Point3::origin(),
+            Point3::new(1e-3, 0.0, 0.0),
+            Point3::new(0.0, 1e-3, 0.0),
+        ];
+        assert!(ObjectMesh::new(v.clone(), vec![[0, 1, 7]]).is_err());
+        let nan = vec![Point3::new(f64::NAN, 0.0, 0.0), v[1], v[2]];
+        assert!(ObjectMesh::new(nan, vec![[0, 1, 2]]).is_err());
+        assert!(ObjectMesh::scaled(&v, vec![[0, 1, 2]], -1.0).is_err());
+    }
+}

@@ -1,0 +1,124 @@
+//! Hand-built cases with known answers.
+
+use capgrasp_models::Grasp;
+use capgrasp_models::task::Silent;
+use capgrasp_sim::config::Stage;
+use capgrasp_sim::{EvalConfig, ObjectMesh, Verdict, evaluate};
+use nalgebra::{Point3, UnitQuaternion, Vector3};
+
+/// A grasp whose pads' centre sits at `center`, approaching along `approach` with the
+/// fingers opening along `closing`.
+fn grasp_at(center: Vector3<f64>, approach: Vector3<f64>, closing: Vector3<f64>) -> Grasp {
+    let z = approach.normalize();
+    let x = (closing - z * closing.dot(&z)).normalize();
+    let y = z.cross(&x);
+    let r = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[x, y, z]));
+    let q = UnitQuaternion::from_rotation_matrix(&r);
+    let pad_center = 0.5 * (0.0753 + 0.1122);
+    Grasp::new(q, center - z * pad_center)
+}
+
+fn top_down(center: Vector3<f64>) -> Grasp {
+    grasp_at(center, -Vector3::z(), Vector3::x())
+}
+
+fn config(stage: Stage) -> EvalConfig {
+    EvalConfig {
+        stage,
+        ..EvalConfig::default()
+    }
+}
+
+fn small_box() -> ObjectMesh {
+    ObjectMesh::cuboid(Point3::origin(), Vector3::new(0.025, 0.025, 0.025)).unwrap()
+}
+
+#[test]
+fn box_grasped_across_faces_succeeds_in_both_stages() {
+    let obj = small_box();
+    let g = top_down(Vector3::zeros());
+    let out = evaluate(&obj, &[g], &config(Stage::Both), &Silent).unwrap();
+    let o = &out[0];
+    assert!(o.analytic_success, "{o:?}");
+    assert!(o.min_mu.unwrap() < 0.05, "{o:?}");
+    assert!((o.contacts.len()) == 2);
+    assert_eq!(o.physics_success, Some(true), "{o:?}");
+    assert!(o.success);
+    assert_eq!(o.verdict, Verdict::Held);
+    let w = o.closing_width.unwrap();
+    assert!((w - 0.05).abs() < 0.004, "closing width {w}");
+}
+
+#[test]
+fn grasp_in_air_closes_on_nothing() {
+    let obj = small_box();
+    let g = top_down(Vector3::new(0.3, 0.0, 0.0));
+    let out = evaluate(&obj, &[g], &config(Stage::Both), &Silent).unwrap();
+    assert_eq!(out[0].verdict, Verdict::Empty);
+    assert!(!out[0].success);
+    assert_eq!(out[0].physics_success, None, "physics must be skipped");
+}
+
+#[test]
+fn grasp_through_the_object_collides() {
+    // Pads' centre 6 cm below the box centre: the palm passes through the box.
+    let obj = small_box();
+    let g = top_down(Vector3::new(0.0, 0.0, -0.06));
+    let out = evaluate(&obj, &[g], &config(Stage::Both), &Silent).unwrap();
+    assert_eq!(out[0].verdict, Verdict::Collision, "{:?}", out[0]);
+    assert!(out[0].collided());
+    // A finger wholly inside a big box touches no surface: containment catches it.
+    let big = ObjectMesh::cuboid(Point3::origin(), Vector3::new(0.2, 0.2, 0.2)).unwrap();
+    let inside = top_down(Vector3::new(0.0, 0.0, 0.0));
+    let out = evaluate(&big, &[inside], &config(Stage::Analytic), &Silent).unwrap();
+    assert_eq!(out[0].verdict, Verdict::Collision);
+}
+
+#[test]
+fn sphere_pinched_off_centre_fails_at_low_mu() {
+    let r = 0.025;
+    let obj = ObjectMesh::sphere(Point3::origin(), r, 32, 48).unwrap();
+    // Pads shifted 2 cm sideways (along their width): the first contact is at the pad
+    // edge nearest the centre, where the normal tilts ~25 degrees or more.
+    let off = top_down(Vector3::new(0.0, 0.02, 0.0));
+    let centred = top_down(Vector3::zeros());
+    let mut cfg = config(Stage::Analytic);
+    cfg.analytic.friction = 0.3;
+    let out = evaluate(&obj, &[off, centred], &cfg, &Silent).unwrap();
+    assert_eq!(out[0].verdict, Verdict::NoForceClosure, "{:?}", out[0]);
+    let mu = out[0].min_mu.unwrap();
+    assert!(mu > 0.35 && mu < 1.2, "min mu {mu}");
+    assert_eq!(
+        out[0].min_mu_grid,
+        Some(
+            cfg.analytic
+                .mu_sweep
+                .iter()
+                .copied()
+                .find(|m| *m >= mu)
+                .unwrap()
+        )
+    );
+    assert!(out[1].analytic_success, "{:?}", out[1]);
+    assert!(out[1].quality > out[0].quality);
+    cfg.analytic.friction = 1.2;
+    let out = evaluate(&obj, &[off], &cfg, &Silent).unwrap();
+    assert!(out[0].analytic_success);
+}
+
+#[test]
+fn heavy_object_slips_at_low_grip_force() {
+    // A 5 cm box of 4000 kg/m^3 (0.5 kg) held across its faces while gravity pulls it
+    // along the pads.
+    let obj = small_box();
+    let g = grasp_at(Vector3::zeros(), Vector3::x(), Vector3::y());
+    let mut cfg = config(Stage::Physics);
+    cfg.physics.density = 4000.0;
+    cfg.physics.friction = 0.5;
+    cfg.physics.grip_force = 1.0;
+    let weak = evaluate(&obj, &[g], &cfg, &Silent).unwrap();
+    assert!(!weak[0].success, "{:?}", weak[0]);
+    cfg.physics.grip_force = 70.0;
+    let strong = evaluate(&obj, &[g], &cfg, &Silent).unwrap();
+    assert!(strong[0].success, "{:?}", strong[0]);
+}
