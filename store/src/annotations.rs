@@ -181,3 +181,12 @@ pub async fn delete(db: &Db, id: i64, user_id: i64) -> Result<(), StoreError> {
     tx.commit().await?;
     Ok(())
 }
+
+/// Every annotation on the grasps of one set, oldest first.
+pub async fn of_grasp_set(db: &Db, grasp_set_id: i64) -> Result<Vec<Annotation>, StoreError> {
+    let sql = format!("{SELECT} WHERE g.grasp_set_id = ? ORDER BY a.id");
+    Ok(sqlx::query_as::<_, Annotation>(sqlx::AssertSqlSafe(sql))
+        .bind(grasp_set_id)
+        .fetch_all(db)
+        .await?)
+}

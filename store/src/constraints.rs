@@ -216,3 +216,28 @@ pub async fn update(
     tx.commit().await?;
     Ok(c)
 }
+
+/// Delete a constraint; grasp sets that used it keep their grasps (the link is cleared).
+pub async fn delete(db: &Db, id: i64, user_id: i64) -> Result<(), StoreError> {
+    let mut tx = crate::begin_immediate(db).await?;
+    let project_id: Option<i64> =
+        sqlx::query_scalar("DELETE FROM constraints WHERE id = ? RETURNING project_id")
+            .bind(id)
+            .fetch_optional(&mut *tx)
+            .await?;
+    let Some(project_id) = project_id else {
+        return Err(StoreError::NotFound("constraint"));
+    };
+    crate::activity::record(
+        &mut tx,
+        Some(project_id),
+        Some(user_id),
+        "constraint.deleted",
+        "constraint",
+        Some(id),
+        serde_json::json!({}),
+    )
+    .await?;
+    tx.commit().await?;
+    Ok(())
+}

@@ -10,6 +10,8 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod inspect;
+mod serve;
+mod token;
 
 #[derive(Parser, Debug)]
 #[command(name = "capgrasp", version, about = "Approach-constrained 6-DoF grasp sampling (CAPGrasp) as a service")]
@@ -25,6 +27,10 @@ pub struct Cli {
 pub enum Command {
     /// Read a scan or mesh and print what was found.
     Inspect(inspect::Args),
+    /// Run the web service (REST API, frontend, job workers).
+    Serve(serve::Args),
+    /// Manage API tokens.
+    Token(token::Args),
 }
 
 /// What a subcommand produced: a human rendering and a JSON rendering of the same facts.
@@ -68,6 +74,8 @@ pub fn main() -> ExitCode {
     let json = cli.json;
     let result = match cli.command {
         Command::Inspect(args) => inspect::run(args),
+        Command::Serve(args) => serve::run(args),
+        Command::Token(args) => token::run(args),
     };
     match result {
         Ok(report) => {
