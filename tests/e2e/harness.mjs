@@ -36,13 +36,15 @@ export async function startServer() {
   const port = await freePort();
   const dataDir = fs.mkdtempSync(path.join(os.tmpdir(), 'capgrasp-e2e-'));
   const log = [];
-  const child = spawn(serverBinary(), ['serve', '--bind', `127.0.0.1:${port}`, '--data-dir', dataDir], {
+  const frontend = process.env.CAPGRASP_FRONTEND_DIR ?? path.join(REPO, 'frontend', 'dist');
+  if (!fs.existsSync(path.join(frontend, 'index.html'))) throw new Error(`no built frontend at ${frontend}: run scripts/frontend-build.sh`);
+  const args = ['serve', '--bind', `127.0.0.1:${port}`, '--data-dir', dataDir, '--frontend', frontend];
+  const child = spawn(serverBinary(), args, {
     cwd: REPO,
     env: {
       ...process.env,
       CAPGRASP_ADMIN_PASSWORD: ADMIN_PASSWORD,
       CAPGRASP_ADMIN_TOKEN: ADMIN_TOKEN,
-      CAPGRASP_FRONTEND_DIR: process.env.CAPGRASP_FRONTEND_DIR ?? path.join(REPO, 'frontend', 'dist'),
       RUST_LOG: process.env.RUST_LOG ?? 'info',
     },
     stdio: ['ignore', 'pipe', 'pipe'],

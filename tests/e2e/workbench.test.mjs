@@ -101,6 +101,16 @@ test('upload an OBJ and see it rendered', async () => {
   await waitForObjectLoaded('001');
   const px = await canvasPixels(page);
   assert.ok(nonBackgroundPixels(px) > 300, 'the OBJ left the canvas almost empty');
+  // The mesh is drawn shaded on its own: hide the points and it still fills the view.
+  await page.waitForFunction(() => document.querySelector('[data-testid=viewport]').dataset.mesh === '1');
+  await page.uncheck(byTestId('points-toggle'));
+  await settle(page);
+  const meshOnly = await canvasPixels(page);
+  await page.check(byTestId('points-toggle'));
+  await settle(page);
+  assert.ok(changedPixels(meshOnly, await canvasPixels(page)) > 0, 'points toggle had no effect');
+  const grid = await (async () => { await page.uncheck(byTestId('mesh-toggle')); await page.uncheck(byTestId('points-toggle')); await settle(page); const g = await canvasPixels(page); await page.check(byTestId('mesh-toggle')); await page.check(byTestId('points-toggle')); await settle(page); return g; })();
+  assert.ok(changedPixels(meshOnly, grid) > 300, 'the shaded mesh is not visible without the points');
   await page.screenshot({ path: shot('03-obj') });
   const items = await page.locator(byTestId('object-item')).count();
   assert.ok(items >= 2, `object list shows ${items} objects`);
@@ -170,7 +180,6 @@ test('sample grasps with live progress and see them drawn', async (t) => {
   await settle(page, 600);
   const after = await canvasPixels(page);
   assert.ok(changedPixels(before, after) > 200, 'grasps did not show on the canvas');
-  state.graspsShown = Number(await page.getAttribute(byTestId('viewport'), 'data-grasps'));
   // Threshold and top-k filter the drawn grasps.
   await page.fill(byTestId('top-k'), '5');
   await page.press(byTestId('top-k'), 'Enter');
@@ -178,33 +187,130 @@ test('sample grasps with live progress and see them drawn', async (t) => {
   await page.fill(byTestId('top-k'), '0');
   await page.press(byTestId('top-k'), 'Enter');
   await settle(page);
-  await page.screenshot({ path: shot('05-grasps') });
-  // The README's picture: `CAPGRASP_E2E_DOC_IMAGE=docs/img/workbench.png scripts/frontend-test.sh`.
-  if (process.env.CAPGRASP_E2E_DOC_IMAGE) fs.copyFileSync(shot('05-grasps'), path.resolve(REPO, process.env.CAPGRASP_E2E_DOC_IMAGE));
-  state.sampled = true;
+  await page.screenshot({ path: shot('09-sampled') });
 });
 
-test('annotate a grasp with the keyboard and find the label after a reload', async (t) => {
-  if (!state.sampled) { t.skip('needs sampled grasps (see the sampling test)'); return; }
-  await page.click(byTestId('viewport'), { position: { x: 5, y: 400 } }); // focus the page, not a field
-  await page.keyboard.press('ArrowRight');
-  await page.waitForSelector(byTestId('grasp-details'));
-  await page.fill(byTestId('annotation-comment'), 'fingers straddle the rim');
-  await page.click(byTestId('viewport'), { position: { x: 5, y: 400 } });
-  const saved = page.waitForResponse((r) => /\/annotations$/.test(r.url()) && r.request().method() === 'POST');
-  await page.keyboard.press('g');
-  assert.equal((await saved).status(), 201);
-  await page.waitForFunction(() => document.querySelector('[data-testid=grasp-label]').textContent === 'good');
-  await page.screenshot({ path: shot('06-inspector') });
+/** Approach (gripper +z) tilted `deg` from straight down, turned `az` about z. */
+function graspTowards(centre, deg, az) {
+  const t = (deg * Math.PI) / 180;
+  const a = [Math.sin(t) * Math.cos(az), Math.sin(t) * Math.sin(az), -Math.cos(t)];
+  // Quaternion taking +z to a (shortest arc), [w, x, y, z].
+  const c = [-a[1], a[0], 0]; // (0,0,1) x a
+  const w = 1 + a[2];
+  const n = Math.hypot(w, ...c) || 1;
+  const q = w < 1e-9 ? [0, 1, 0, 0] : [w / n, c[0] / n, c[1] / n, c[2] / n];
+  // Fingertips (0.105 m along the approach) 3.5 cm short of the centre: near the surface.
+  const p = centre.map((v, k) => v - a[k] * 0.14);
+  return { q, p };
+}
+
+test('stored grasps are drawn, filtered, picked by click, annotated with undo/redo, and the label survives a reload', async () => {
+  const obj = state.plyObject;
+  const cones = await server.api('GET', `/constraints?object_id=${obj.id}`);
+  const cone = cones.json.items[0];
+  const centre = [0, 1, 2].map((k) => (obj.bbox.min[k] + obj.bbox.max[k]) / 2);
+  // 40 grasps through the real API (as an import would store them): tilts 0-78 degrees,
+  // so some lie inside the 40 degree cone and some outside; scores 0 to 0.975.
+  const grasps = Array.from({ length: 40 }, (_, i) => ({ ...graspTowards(centre, (i * 2) % 80, i * 0.7), score: i / 40 }));
+  const expectedIn = grasps.filter((_, i) => (i * 2) % 80 <= 40).length;
+  const created = await server.api('POST', '/grasp-sets', { object_id: obj.id, constraint_id: cone.id, name: 'e2e fixture', method: 'import', grasps });
+  assert.equal(created.status, 201, created.text);
+  state.fixtureSet = created.json;
+  const before = await canvasPixels(page);
+  await page.goto(`${server.base}/#/objects/${obj.id}/sets/${created.json.id}`);
   await page.reload();
-  await page.waitForSelector(byTestId('viewport'));
   await waitForObjectLoaded('blob-003');
-  await page.waitForFunction(() => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) > 0);
-  await page.click(byTestId('viewport'), { position: { x: 5, y: 400 } });
+  await page.waitForFunction(() => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === 40);
+  await settle(page, 600);
+  const withGrasps = await canvasPixels(page);
+  assert.ok(changedPixels(before, withGrasps) > 200, 'the grasps did not show on the canvas');
+  const count = await page.textContent(byTestId('grasp-count'));
+  assert.match(count, new RegExp(`40 of 40 shown · ${expectedIn} in cone, ${40 - expectedIn} outside`));
+  await page.screenshot({ path: shot('05-grasps') });
+  if (process.env.CAPGRASP_E2E_DOC_IMAGE) fs.copyFileSync(shot('05-grasps'), path.resolve(REPO, process.env.CAPGRASP_E2E_DOC_IMAGE));
+
+  // Score threshold: 0.5 keeps the 20 best.
+  await page.$eval(byTestId('score-threshold'), (el) => { el.value = '0.5'; el.dispatchEvent(new Event('input', { bubbles: true })); });
+  await page.waitForFunction(() => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === 20);
+  // Top-k 1 shows the best only; find it on the canvas by what it adds and click it.
+  await page.fill(byTestId('top-k'), '1');
+  await page.press(byTestId('top-k'), 'Enter');
+  await page.waitForFunction(() => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === 1);
+  await settle(page);
+  const one = await canvasPixels(page);
+  await page.$eval(byTestId('score-threshold'), (el) => { el.value = '1'; el.dispatchEvent(new Event('input', { bubbles: true })); });
+  await page.waitForFunction(() => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === 0);
+  await settle(page);
+  const none = await canvasPixels(page);
+  await page.$eval(byTestId('score-threshold'), (el) => { el.value = '0'; el.dispatchEvent(new Event('input', { bubbles: true })); });
+  await settle(page);
+  const W = 240, H = 160;
+  const hits = [];
+  for (let i = 0; i < one.length; i += 4) {
+    if (Math.abs(one[i] - none[i]) + Math.abs(one[i + 1] - none[i + 1]) + Math.abs(one[i + 2] - none[i + 2]) > 60) hits.push(i / 4);
+  }
+  assert.ok(hits.length > 3, `the best grasp covers only ${hits.length} pixels`);
+  const box = await page.locator(byTestId('viewer-canvas')).boundingBox();
+  const pick = hits[Math.floor(hits.length / 2)];
+  await page.mouse.click(box.x + ((pick % W) + 0.5) * (box.width / W), box.y + (Math.floor(pick / W) + 0.5) * (box.height / H));
+  await page.waitForSelector(byTestId('grasp-details'));
+  assert.equal(await page.textContent(byTestId('grasp-score')), '0.975');
+  assert.match(await page.textContent(byTestId('grasp-cone')), /° · (inside|outside)/);
+
+  // Label it bad with a comment (b), undo, redo.
+  await page.fill(byTestId('annotation-comment'), 'fingers straddle the rim');
+  await page.locator(byTestId('annotation-comment')).blur();
+  const saved = page.waitForResponse((r) => /\/annotations$/.test(r.url()) && r.request().method() === 'POST');
+  await page.keyboard.press('b');
+  assert.equal((await saved).status(), 201);
+  await page.waitForFunction(() => document.querySelector('[data-testid=grasp-label]').textContent === 'bad');
+  await page.screenshot({ path: shot('06-inspector') });
+  const removed = page.waitForResponse((r) => /\/annotations\/\d+$/.test(r.url()) && r.request().method() === 'DELETE');
+  await page.keyboard.press('Control+z');
+  assert.equal((await removed).status(), 204);
+  await page.waitForFunction(() => document.querySelector('[data-testid=grasp-label]').textContent === 'none');
+  await page.keyboard.press('Control+Shift+z');
+  await page.waitForFunction(() => document.querySelector('[data-testid=grasp-label]').textContent === 'bad');
+
+  // Reload: the label and comment come back from the server.
+  await page.reload();
+  await waitForObjectLoaded('blob-003');
+  await page.waitForFunction(() => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === 40);
   await page.keyboard.press('ArrowRight');
   await page.waitForSelector(byTestId('grasp-details'));
-  assert.equal(await page.textContent(byTestId('grasp-label')), 'good');
+  assert.equal(await page.textContent(byTestId('grasp-score')), '0.975');
+  assert.equal(await page.textContent(byTestId('grasp-label')), 'bad');
   assert.equal(await page.inputValue(byTestId('annotation-comment')), 'fingers straddle the rim');
+  const stored = await server.api('GET', `/annotations?grasp_set_id=${created.json.id}`);
+  assert.equal(stored.status, 200, stored.text);
+  assert.deepEqual(stored.json.items.map((a) => [a.label, a.comment]), [['bad', 'fingers straddle the rim']]);
+});
+
+test('place a grasp by hand, snap it to the surface and save it labelled', async () => {
+  await page.click(byTestId('hand-start'));
+  await page.waitForSelector(byTestId('hand-snap'));
+  await page.click(byTestId('hand-snap'));
+  await settle(page);
+  await page.screenshot({ path: shot('08-hand-grasp') });
+  const setPosted = page.waitForResponse((r) => r.url().endsWith('/api/v1/grasp-sets') && r.request().method() === 'POST');
+  const annPosted = page.waitForResponse((r) => /\/annotations$/.test(r.url()) && r.request().method() === 'POST');
+  await page.click(byTestId('hand-save-good'));
+  const setRes = await setPosted;
+  assert.equal(setRes.status(), 201, await setRes.text());
+  assert.equal((await annPosted).status(), 201);
+  const set = await setRes.json();
+  await page.waitForFunction(() => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === 1);
+  const stored = await server.api('GET', `/grasp-sets/${set.id}`);
+  assert.equal(stored.json.method, 'manual');
+  assert.equal(stored.json.grasps.length, 1);
+  const g = stored.json.grasps[0];
+  assert.deepEqual(g.annotations.map((a) => a.label), ['good']);
+  // Snapped: the fingertip centre (0.105 m along the approach) lies on the object.
+  const [w, x, y, z] = g.q;
+  const a = [2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)];
+  const tip = g.p.map((v, k) => v + a[k] * 0.105);
+  const { min, max } = state.plyObject.bbox;
+  for (let k = 0; k < 3; k++) assert.ok(tip[k] > min[k] - 0.01 && tip[k] < max[k] + 0.01, `fingertips at ${tip} are off the object ${JSON.stringify(state.plyObject.bbox)}`);
 });
 
 test('a malformed scan dropped on the page is refused with the server\'s message', async () => {
@@ -224,6 +330,7 @@ test('a malformed scan dropped on the page is refused with the server\'s message
   await page.waitForSelector(`${byTestId('upload-error')}:not([hidden])`);
   const shown = await page.textContent(byTestId('upload-error'));
   assert.ok(shown.includes(problem.title), `shown "${shown}" lacks the server's title "${problem.title}"`);
+  await page.locator(byTestId('upload-error')).scrollIntoViewIfNeeded();
   await page.screenshot({ path: shot('07-upload-error') });
 });
 

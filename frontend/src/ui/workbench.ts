@@ -5,6 +5,7 @@ import * as THREE from 'three';
 import { OBJLoader } from 'three/examples/jsm/loaders/OBJLoader.js';
 import { STLLoader } from 'three/examples/jsm/loaders/STLLoader.js';
 import { PLYLoader } from 'three/examples/jsm/loaders/PLYLoader.js';
+import { mergeGeometries } from 'three/examples/jsm/utils/BufferGeometryUtils.js';
 import {
   Api, isTerminal, parseJobEvent,
   type Annotation, type AnnotationLabel, type ApiGrasp, type Constraint, type GraspSet, type Job, type JobEvent, type ObjectMeta, type User,
@@ -333,6 +334,7 @@ export class Workbench {
     this.cones = []; this.activeCone = null; this.grasps = []; this.graspSet = null; this.selected = null;
     this.renderCones(); this.renderInspector(); this.applyFilter();
     this.el.objectInfo.textContent = 'Loading…';
+    this.el.viewport.dataset.mesh = '0';
     try {
       const [meta, buffer] = await Promise.all([this.api.object(id), this.api.cloud(id)]);
       const cloud = await parseInWorker(buffer);
@@ -368,7 +370,13 @@ export class Workbench {
         const group = new OBJLoader().parse(await res.text());
         const geos: THREE.BufferGeometry[] = [];
         group.traverse((o) => { if ((o as THREE.Mesh).isMesh) geos.push((o as THREE.Mesh).geometry); });
-        geo = geos[0] ?? null;
+        // Convex decompositions come as many objects: draw them as one mesh.
+        const parts = geos.map((g) => {
+          const only = new THREE.BufferGeometry();
+          only.setAttribute('position', g.getAttribute('position'));
+          return only;
+        });
+        geo = parts.length ? mergeGeometries(parts, false) : null;
       } else if (fmtName === 'stl') geo = new STLLoader().parse(await res.arrayBuffer());
       else geo = new PLYLoader().parse(await res.arrayBuffer());
       if (!geo || seq !== this.loadSeq) return;
@@ -383,6 +391,7 @@ export class Workbench {
       geo.computeVertexNormals();
       const mesh = new THREE.Mesh(geo, new THREE.MeshStandardMaterial({ color: 0x9ea7b3, roughness: 0.7, metalness: 0.05, flatShading: false }));
       this.viewer.setMesh(mesh);
+      this.el.viewport.dataset.mesh = '1';
     } catch {
       // A mesh that three's loaders cannot read is still shown as its points.
     }

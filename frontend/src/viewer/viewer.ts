@@ -224,7 +224,8 @@ export class Viewer {
 
   setView(preset: ViewPreset): void {
     const c = new THREE.Vector3(...this.centre);
-    const d = this.size * 1.8;
+    // Far enough to frame the object and grippers around it (a Panda hand is 0.1 m long).
+    const d = this.size * 1.6 + 0.25;
     const dirs: Record<Exclude<ViewPreset, 'camera'>, THREE.Vector3> = {
       front: new THREE.Vector3(0, -1, 0),
       side: new THREE.Vector3(1, 0, 0),
@@ -381,7 +382,7 @@ export class Viewer {
     if (!state || state.visible.length === 0) { this.requestRender(); return; }
     const ins = state.visible.filter((i) => state.inCone(i));
     const outs = state.visible.filter((i) => !state.inCone(i));
-    const geo = gripperBarsGeometry(Math.max(0.0015, Math.min(0.003, this.size / 80)));
+    const geo = gripperBarsGeometry(Math.max(0.0008, Math.min(0.002, this.size / 120)));
     const make = (idx: number[], material: THREE.Material) => {
       const mesh = new THREE.InstancedMesh(geo, material, Math.max(1, idx.length));
       mesh.count = idx.length;
