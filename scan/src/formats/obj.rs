@@ -60,11 +60,13 @@ pub(crate) fn read(bytes: &[u8], limits: &Limits) -> Result<RawScan, ScanError> 
         Err(tobj::LoadError::OpenFileFailed)
     })
     .map_err(|e| match e {
-        tobj::LoadError::FaceVertexOutOfBounds => ScanError::malformed(
-            F,
-            "a face refers to a vertex that does not exist (index out of range)",
-        ),
-        other => ScanError::malformed(F, format!("{other}")),
+        tobj::LoadError::FaceVertexOutOfBounds => first_bad_face(bytes).unwrap_or_else(|| {
+            ScanError::malformed(
+                F,
+                "a face refers to a vertex that does not exist (index out of range)",
+            )
+        }),
+        other => ScanError::malformed(F, format!("{other} (the file is not valid OBJ)")),
     })?;
     let mut raw = RawScan {
         encoding: Some(Encoding::Ascii),
@@ -220,6 +222,42 @@ fn read_vertices_only(bytes: &[u8]) -> Result<RawScan, ScanError> {
     Ok(raw)
 }
 
+/// The first face whose vertex index is out of range, for a precise message (tobj only
+/// says that one is). OBJ indices are 1-based; negative ones count back from the last
+/// vertex read so far.
+fn first_bad_face(bytes: &[u8]) -> Option<ScanError> {
+    let text = String::from_utf8_lossy(bytes);
+    let total = text
+        .lines()
+        .filter(|l| l.trim_start().starts_with("v "))
+        .count() as i64;
+    let mut seen = 0i64;
+    let mut face = 0u64;
+    for line in text.lines() {
+        let mut words = line.split_whitespace();
+        match words.next() {
+            Some("v") => seen += 1,
+            Some("f") => {
+                for w in words {
+                    let index: i64 = w.split('/').next()?.parse().ok()?;
+                    let resolved = if index < 0 { seen + index + 1 } else { index };
+                    if resolved < 1 || resolved > total {
+                        return Some(ScanError::IndexOutOfRange {
+                            format: F,
+                            face,
+                            index,
+                            vertices: total as u64,
+                        });
+                    }
+                }
+                face += 1;
+            }
+            _ => {}
+        }
+    }
+    None
+}
+
 fn unit_to_byte(c: f32) -> u8 {
     (c.clamp(0.0, 1.0) * 255.0).round() as u8
 }
@@ -249,4 +287,38 @@ pub(crate) fn write(scan: &Scan, out: &mut dyn Write) -> std::io::Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_face_is_located() {
+        let e = first_bad_face(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n");
+        assert!(
+            matches!(
+                e,
+                Some(ScanError::IndexOutOfRange {
+                    face: 0,
+                    index: 9,
+                    vertices: 3,
+                    ..
+                })
+            ),
+            "{e:?}"
+        );
+        let e = first_bad_face(b"v 0 0 0\nf 1 -2 1\n");
+        assert!(
+            matches!(
+                e,
+                Some(ScanError::IndexOutOfRange {
+                    face: 0,
+                    index: -2,
+                    ..
+                })
+            ),
+            "{e:?}"
+        );
+    }
 }
