@@ -12,6 +12,7 @@ use clap::{Parser, Subcommand};
 mod inspect;
 mod serve;
 mod token;
+mod worker;
 
 #[derive(Parser, Debug)]
 #[command(name = "capgrasp", version, about = "Approach-constrained 6-DoF grasp sampling (CAPGrasp) as a service")]
@@ -31,6 +32,8 @@ pub enum Command {
     Serve(serve::Args),
     /// Manage API tokens.
     Token(token::Args),
+    /// Run job workers on the server's database (more capacity beside `serve`).
+    Worker(worker::Args),
 }
 
 /// What a subcommand produced: a human rendering and a JSON rendering of the same facts.
@@ -76,6 +79,7 @@ pub fn main() -> ExitCode {
         Command::Inspect(args) => inspect::run(args),
         Command::Serve(args) => serve::run(args),
         Command::Token(args) => token::run(args),
+        Command::Worker(args) => worker::run(args),
     };
     match result {
         Ok(report) => {
