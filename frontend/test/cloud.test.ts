@@ -66,3 +66,12 @@ describe('colour maps', () => {
     expect(normalColor(0, 0, 1)).toEqual([0.5, 0.5, 1]);
   });
 });
+
+import { simColor } from '../src/lib/colormap';
+describe('simulation colours', () => {
+  it('separates held, dropped and unknown', () => {
+    expect(simColor(true)[1]).toBeGreaterThan(simColor(true)[0]);
+    expect(simColor(false)[0]).toBeGreaterThan(simColor(false)[1]);
+    expect(simColor(null)).toEqual(simColor(undefined));
+  });
+});

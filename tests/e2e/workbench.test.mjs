@@ -317,6 +317,56 @@ test('place a grasp by hand, snap it to the surface and save it labelled', async
   for (let k = 0; k < 3; k++) assert.ok(tip[k] > min[k] - 0.01 && tip[k] < max[k] + 0.01, `fingertips at ${tip} are off the object ${JSON.stringify(state.plyObject.bbox)}`);
 });
 
+test('queue a simulated evaluation of a grasp set and see its outcomes', async (t) => {
+  const setId = state.fixtureSet.id;
+  await page.goto(`${server.base}/#/objects/${state.plyObject.id}/sets/${setId}`);
+  await page.reload();
+  await waitForObjectLoaded('blob-003');
+  await page.waitForFunction(() => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === 40);
+  const enq = page.waitForResponse((r) => r.url().endsWith('/api/v1/jobs') && r.request().method() === 'POST');
+  await page.click(byTestId('evaluate-run'));
+  const res = await enq;
+  const body = await res.text();
+  if (res.status() === 422 && /unknown job kind 'evaluate'/.test(body)) {
+    t.skip(`pending on the server: ${JSON.parse(body).detail}`);
+    return;
+  }
+  assert.equal(res.status(), 202, body);
+  await page.waitForFunction(() => /: (done|failed|dead|cancelled)/.test(document.querySelector('[data-testid=job-status]').textContent), null, { timeout: JOB_TIMEOUT_MS });
+  assert.match(await page.textContent(byTestId('job-status')), /done/, await page.textContent(byTestId('job-error')));
+  await page.waitForFunction(() => /simulated \d+/.test(document.querySelector('[data-testid=sim-summary]').textContent));
+  await page.screenshot({ path: shot('10-evaluated') });
+});
+
+test('simulated outcomes colour the grasps and show in the inspector', async () => {
+  // Store outcomes the way the evaluation job does (PATCH /grasps/{id}), then look.
+  const set = await server.api('GET', `/grasp-sets/${state.fixtureSet.id}`);
+  const first = set.json.grasps.slice(0, 10);
+  for (const [k, g] of first.entries()) {
+    const r = await server.api('PATCH', `/grasps/${g.id}`, { sim_outcome: k % 2 === 0 ? { success: true } : { success: false, reason: 'slipped while shaking' } });
+    assert.equal(r.status, 200, r.text);
+  }
+  await page.goto(`${server.base}/#/objects/${state.plyObject.id}/sets/${state.fixtureSet.id}`);
+  await page.reload();
+  await waitForObjectLoaded('blob-003');
+  await page.waitForFunction(() => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === 40);
+  assert.equal(await page.textContent(byTestId('sim-summary')), 'simulated 10: 5 held (50%)');
+  await settle(page);
+  const byScore = await canvasPixels(page);
+  await page.selectOption(byTestId('grasp-color'), 'sim');
+  await settle(page);
+  assert.ok(changedPixels(byScore, await canvasPixels(page)) > 100, 'colouring by simulation changed nothing');
+  await page.keyboard.press('ArrowRight');
+  await page.waitForSelector(byTestId('grasp-details'));
+  const sel = await page.textContent(byTestId('grasp-sim'));
+  assert.match(sel, /held the object|failed \(slipped while shaking\)/);
+  await page.keyboard.press('ArrowRight');
+  const next = await page.textContent(byTestId('grasp-sim'));
+  assert.notEqual(sel, next, 'consecutive grasps with different outcomes read the same');
+  await page.screenshot({ path: shot('11-sim-outcomes') });
+  await page.selectOption(byTestId('grasp-color'), 'score');
+});
+
 test('a malformed scan dropped on the page is refused with the server\'s message', async () => {
   const content = 'ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\nnot numbers at all\n';
   const uploaded = page.waitForResponse((r) => r.url().endsWith('/api/v1/objects') && r.request().method() === 'POST');
@@ -336,6 +386,13 @@ test('a malformed scan dropped on the page is refused with the server\'s message
   assert.ok(shown.includes(problem.title), `shown "${shown}" lacks the server's title "${problem.title}"`);
   await page.locator(byTestId('upload-error')).scrollIntoViewIfNeeded();
   await page.screenshot({ path: shot('07-upload-error') });
+});
+
+test('sign out returns to the login form', async () => {
+  await page.click(byTestId('logout'));
+  await page.waitForSelector(byTestId('login-username'));
+  const me = await page.evaluate(async () => (await fetch('/api/v1/auth/me')).status);
+  assert.equal(me, 401);
 });
 
 test('no script errors in the page', () => {

@@ -59,3 +59,10 @@ export function rgbToHex([r, g, b]: Rgb): string {
   const h = (v: number) => Math.round(Math.min(1, Math.max(0, v)) * 255).toString(16).padStart(2, '0');
   return `#${h(r)}${h(g)}${h(b)}`;
 }
+
+/** Simulated outcome colours: held (green), dropped (red), not simulated (grey). */
+export function simColor(success: boolean | null | undefined): Rgb {
+  if (success === true) return [0.2, 0.75, 0.35];
+  if (success === false) return [0.9, 0.22, 0.2];
+  return [0.55, 0.57, 0.62];
+}

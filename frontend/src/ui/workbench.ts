@@ -19,6 +19,7 @@ import { actionFor, SHORTCUTS } from '../lib/keys';
 import { UndoStack } from '../lib/undo';
 import { METHOD_FAMILIES, methodName, REFINEMENTS, type Refinement } from '../lib/methods';
 import { diagonal } from '../lib/cloud';
+import { scoreColor, simColor } from '../lib/colormap';
 import { approachOf } from '../lib/cone';
 import { quatFromTo, type Vec3 } from '../lib/vec';
 import { parseInWorker, type LoadedCloud } from '../workers/protocol';
@@ -82,6 +83,8 @@ export class Workbench {
     topK: h('input', { type: 'number', min: 0, max: 10000, step: 1, value: 0, testid: 'top-k', title: '0 = all' }),
     graspCount: h('div', { class: 'small muted', testid: 'grasp-count' }),
     evalBtn: h('button', { testid: 'evaluate-run', title: 'Simulate every grasp of this set' }, 'Simulate set'),
+    graspColor: h('select', { testid: 'grasp-color' }, h('option', { value: 'score' }, 'score'), h('option', { value: 'sim' }, 'simulation')),
+    simSummary: h('div', { class: 'small muted', testid: 'sim-summary' }),
     inspector: h('div', { testid: 'inspector' }),
     hand: h('div', { testid: 'hand-panel' }),
     undoBtn: h('button', { testid: 'undo', title: 'Ctrl+Z' }, 'Undo'),
@@ -168,6 +171,7 @@ export class Workbench {
     e.setSelect.addEventListener('change', () => void this.loadGraspSet(this.graspSets.find((g) => String(g.id) === e.setSelect.value)?.id ?? null));
     e.threshold.addEventListener('input', () => { this.minScore = Number(e.threshold.value); this.applyFilter(); });
     e.topK.addEventListener('change', () => { this.topK = Math.max(0, Math.floor(Number(e.topK.value) || 0)); this.applyFilter(); });
+    e.graspColor.addEventListener('change', () => this.applyFilter());
     e.undoBtn.addEventListener('click', () => void this.doUndo());
     e.redoBtn.addEventListener('click', () => void this.doRedo());
 
@@ -214,10 +218,12 @@ export class Workbench {
         h('h2', {}, 'Grasps'),
         h('div', { class: 'row' }, h('label', {}, 'Set'), e.setSelect),
         h('div', { class: 'row' }, h('label', {}, 'Min score'), h('div', { class: 'grow' }, e.threshold), e.thresholdLabel),
+        h('div', { class: 'row' }, h('label', {}, 'Colour by'), e.graspColor),
         h('div', { class: 'legend', title: 'score 0 (red) to 1 (green); grey: outside the cone' }),
         h('div', { class: 'row' }, h('label', {}, 'Top-k'), e.topK, h('span', { class: 'small muted' }, '0 = all')),
         e.graspCount,
-        h('div', { class: 'row' }, e.evalBtn)),
+        h('div', { class: 'row' }, e.evalBtn),
+        e.simSummary),
     );
     const help = h('section', {}, h('h2', {}, 'Shortcuts'),
       h('div', { class: 'kv small' }, ...SHORTCUTS.flatMap(([k, v]) => [h('div', {}, h('kbd', {}, k)), h('div', {}, v)])));
@@ -841,7 +847,12 @@ export class Workbench {
       return check ? check.inCone : true;
     };
     if (this.selected !== null && !this.visible.includes(this.selected)) this.selected = null;
-    this.viewer.setGrasps(this.grasps.length ? { grasps: this.grasps, visible: this.visible, inCone, selected: this.selected } : null);
+    const bySim = this.el.graspColor.value === 'sim';
+    const colorOf = (i: number) => (bySim ? simColor(this.grasps[i].simSuccess) : scoreColor(this.grasps[i].score ?? 0.5));
+    this.viewer.setGrasps(this.grasps.length ? { grasps: this.grasps, visible: this.visible, inCone, colorOf, selected: this.selected } : null);
+    const nSim = this.grasps.filter((g) => g.simSuccess !== null && g.simSuccess !== undefined).length;
+    const nHeld = this.grasps.filter((g) => g.simSuccess === true).length;
+    this.el.simSummary.textContent = nSim ? `simulated ${nSim}: ${nHeld} held (${Math.round((100 * nHeld) / nSim)}%)` : '';
     const nIn = this.visible.filter(inCone).length;
     this.el.graspCount.textContent = this.grasps.length
       ? `${this.visible.length} of ${this.grasps.length} shown${cone ? ` · ${nIn} in cone, ${this.visible.length - nIn} outside` : ''}`

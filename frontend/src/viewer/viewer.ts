@@ -8,7 +8,7 @@ import { TransformControls } from 'three/examples/jsm/controls/TransformControls
 import { coneLatheProfile, type ConeSpec } from '../lib/cone';
 import { diagonal, type Bounds } from '../lib/cloud';
 import { GRIPPER_SEGMENTS, poseMatrix, type GraspView } from '../lib/grasps';
-import { scoreColor } from '../lib/colormap';
+import type { Rgb } from '../lib/colormap';
 import type { Vec3, QuatWxyz } from '../lib/vec';
 import type { LoadedCloud } from '../workers/protocol';
 import { gripperBarsGeometry, gripperLines } from './gripper';
@@ -22,6 +22,8 @@ export interface GraspDrawState {
   grasps: readonly GraspView[];
   visible: readonly number[];
   inCone: (i: number) => boolean;
+  /** Colour of grasp i (score or simulated outcome). */
+  colorOf: (i: number) => Rgb;
   selected: number | null;
 }
 
@@ -392,8 +394,9 @@ export class Viewer {
         const g = state.grasps[gi];
         m.fromArray(poseMatrix(g.q, g.p) as number[]);
         mesh.setMatrixAt(k, m);
-        if (material.transparent) c.copy(OUT_OF_CONE).lerp(new THREE.Color(...scoreColor(g.score ?? 0.5)), 0.25);
-        else c.setRGB(...scoreColor(g.score ?? 0.5));
+        const rgb = state.colorOf(gi);
+        if (material.transparent) c.copy(OUT_OF_CONE).lerp(new THREE.Color(...rgb), 0.25);
+        else c.setRGB(...rgb);
         mesh.setColorAt(k, c);
       });
       mesh.instanceMatrix.needsUpdate = true;
