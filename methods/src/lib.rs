@@ -2,10 +2,16 @@
 //! benchmark of the paper's section VI-A (sectors, coverage, success-over-coverage AUC,
 //! kept ratio).
 
+pub mod antipodal;
+pub mod capgrasp;
 pub mod coverage;
 pub mod curve;
+pub mod method;
+pub mod registry;
 pub mod sectors;
 
 pub use coverage::{CoverageRule, kept_ratio};
 pub use curve::{CurvePoint, SuccessCoverageCurve};
+pub use method::{Method, MethodError, ObjectInput, SampleRequest};
+pub use registry::Registry;
 pub use sectors::{SECTOR_COUNT, Sector, sector_of, sectors};

@@ -1,0 +1,62 @@
+//! CAPGrasp with no (`-nr`), unconstrained (`-ur`) and constrained (`-cr`) refinement.
+
+use std::sync::Arc;
+
+use capgrasp_models::sampler::{RefineMode, SampleOutput, Sampler};
+use capgrasp_models::task::Task;
+
+use crate::method::{Method, MethodError, ObjectInput, SampleRequest};
+
+pub struct CapGrasp {
+    sampler: Arc<Sampler>,
+    refine: RefineMode,
+}
+
+impl CapGrasp {
+    pub fn new(sampler: Arc<Sampler>, refine: RefineMode) -> Self {
+        Self { sampler, refine }
+    }
+}
+
+impl Method for CapGrasp {
+    fn name(&self) -> &'static str {
+        match self.refine {
+            RefineMode::None => "capgrasp-nr",
+            RefineMode::Unconstrained => "capgrasp-ur",
+            RefineMode::Constrained => "capgrasp-cr",
+            RefineMode::Gradient => "capgrasp-gr",
+        }
+    }
+
+    fn summary(&self) -> &'static str {
+        match self.refine {
+            RefineMode::None => "CAPGrasp CVAE in the approach space, no refinement",
+            RefineMode::Unconstrained => {
+                "CAPGrasp with unconstrained Metropolis-Hastings refinement"
+            }
+            RefineMode::Constrained => {
+                "CAPGrasp with constrained Metropolis-Hastings refinement (the paper's)"
+            }
+            RefineMode::Gradient => {
+                "CAPGrasp with discriminator-gradient refinement projected into the cone"
+            }
+        }
+    }
+
+    fn sample(
+        &self,
+        object: &ObjectInput,
+        request: &SampleRequest,
+        task: &dyn Task,
+    ) -> Result<SampleOutput, MethodError> {
+        request.validate(object)?;
+        Ok(self.sampler.sample(
+            &object.cloud,
+            &request.cone,
+            request.n,
+            self.refine,
+            request.seed,
+            task,
+        )?)
+    }
+}

@@ -1,0 +1,81 @@
+//! The `Method` trait every selectable grasp sampler implements, and its input/output.
+//!
+//! Adding a method is one `impl Method` and one line in [`crate::registry::Registry::standard`].
+
+use capgrasp_models::Cone;
+use capgrasp_models::sampler::SampleOutput;
+use capgrasp_models::task::{Cancelled, Task};
+use nalgebra::{Point3, Vector3};
+
+/// The object a method samples on, in the scan's frame, metres.
+#[derive(Clone, Debug, Default)]
+pub struct ObjectInput {
+    pub cloud: Vec<Point3<f32>>,
+    /// Outward normals, one per cloud point, when known (meshes, scans with normals).
+    pub normals: Option<Vec<Vector3<f32>>>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SampleRequest {
+    pub cone: Cone,
+    pub n: usize,
+    pub seed: u64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum MethodError {
+    #[error("unknown method {name:?}; available: {available}")]
+    Unknown { name: String, available: String },
+    #[error("method {name} is not available: {reason}")]
+    Unavailable { name: String, reason: String },
+    #[error("invalid input: {0}")]
+    BadInput(String),
+    #[error(transparent)]
+    Model(#[from] capgrasp_models::error::ModelError),
+    #[error("cancelled")]
+    Cancelled(#[from] Cancelled),
+}
+
+/// Most grasps one request may ask for (the same bound as the CAPGrasp sampler's).
+pub const MAX_GRASPS: usize = capgrasp_models::sampler::MAX_GRASPS;
+
+impl SampleRequest {
+    pub fn validate(&self, object: &ObjectInput) -> Result<(), MethodError> {
+        if self.n == 0 || self.n > MAX_GRASPS {
+            return Err(MethodError::BadInput(format!(
+                "the number of grasps must be in 1..={MAX_GRASPS}, got {}",
+                self.n
+            )));
+        }
+        if object.cloud.len() < 16 {
+            return Err(MethodError::BadInput(format!(
+                "the object needs at least 16 points, it has {}",
+                object.cloud.len()
+            )));
+        }
+        if let Some(n) = &object.normals
+            && n.len() != object.cloud.len()
+        {
+            return Err(MethodError::BadInput(format!(
+                "{} points but {} normals",
+                object.cloud.len(),
+                n.len()
+            )));
+        }
+        Ok(())
+    }
+}
+
+pub trait Method: Send + Sync {
+    /// Stable name used by the CLI, the API and stored results.
+    fn name(&self) -> &'static str;
+    /// One line for people choosing a method.
+    fn summary(&self) -> &'static str;
+    /// Grasps sorted by score (best first), in the object's frame.
+    fn sample(
+        &self,
+        object: &ObjectInput,
+        request: &SampleRequest,
+        task: &dyn Task,
+    ) -> Result<SampleOutput, MethodError>;
+}

@@ -1,0 +1,95 @@
+//! Methods by name.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::Arc;
+
+use capgrasp_models::sampler::{RefineMode, Sampler};
+
+use crate::antipodal::Antipodal;
+use crate::capgrasp::CapGrasp;
+use crate::method::{Method, MethodError};
+
+#[derive(Clone, Default)]
+pub struct Registry {
+    methods: BTreeMap<&'static str, Arc<dyn Method>>,
+    /// Why methods that need weights are missing, for a clear error.
+    unavailable: BTreeMap<&'static str, String>,
+}
+
+/// The CAPGrasp variants, registered together from one set of weights.
+const CAPGRASP_VARIANTS: [RefineMode; 3] = [
+    RefineMode::None,
+    RefineMode::Unconstrained,
+    RefineMode::Constrained,
+];
+
+impl Registry {
+    /// Every method of the project. CAPGrasp variants load their weights from
+    /// `weights_dir`; when that fails they are listed as unavailable with the reason.
+    pub fn standard(weights_dir: Option<&Path>) -> Self {
+        let mut r = Self::default();
+        r.register(Arc::new(Antipodal::default()));
+        match weights_dir.map(Sampler::load) {
+            Some(Ok(sampler)) => {
+                let sampler = Arc::new(sampler);
+                for mode in CAPGRASP_VARIANTS {
+                    r.register(Arc::new(CapGrasp::new(sampler.clone(), mode)));
+                }
+            }
+            Some(Err(e)) => r.mark_capgrasp_unavailable(e.to_string()),
+            None => r.mark_capgrasp_unavailable("no weights directory configured".into()),
+        }
+        r
+    }
+
+    fn mark_capgrasp_unavailable(&mut self, reason: String) {
+        for name in ["capgrasp-nr", "capgrasp-ur", "capgrasp-cr"] {
+            self.unavailable.insert(name, reason.clone());
+        }
+    }
+
+    pub fn register(&mut self, method: Arc<dyn Method>) {
+        self.unavailable.remove(method.name());
+        self.methods.insert(method.name(), method);
+    }
+
+    pub fn get(&self, name: &str) -> Result<Arc<dyn Method>, MethodError> {
+        if let Some(m) = self.methods.get(name) {
+            return Ok(m.clone());
+        }
+        if let Some(reason) = self.unavailable.get(name) {
+            return Err(MethodError::Unavailable {
+                name: name.to_string(),
+                reason: reason.clone(),
+            });
+        }
+        Err(MethodError::Unknown {
+            name: name.to_string(),
+            available: self.names().join(", "),
+        })
+    }
+
+    pub fn names(&self) -> Vec<&'static str> {
+        self.methods.keys().copied().collect()
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = &Arc<dyn Method>> {
+        self.methods.values()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unknown_and_unavailable_methods_explain_themselves() {
+        let r = Registry::standard(None);
+        assert!(r.get("antipodal").is_ok());
+        let e = r.get("nope").err().unwrap().to_string();
+        assert!(e.contains("antipodal"), "{e}");
+        let e = r.get("capgrasp-cr").err().unwrap().to_string();
+        assert!(e.contains("no weights"), "{e}");
+    }
+}
