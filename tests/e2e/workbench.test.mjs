@@ -139,6 +139,20 @@ test('create a cone, set its half-angle and find it saved', async () => {
   await page.waitForFunction((a) => document.querySelector('[data-testid=cone-axis]').textContent !== a, axisBefore);
   await page.keyboard.press('Control+z');
   await page.waitForFunction((a) => document.querySelector('[data-testid=cone-axis]').textContent === a, axisBefore);
+  // Pick a point on the object: the axis becomes "from that point to the centre".
+  await page.click(byTestId('cone-pick'));
+  const box = await page.locator(byTestId('viewer-canvas')).boundingBox();
+  const picked = page.waitForResponse((r) => /\/api\/v1\/constraints\/\d+$/.test(r.url()) && r.request().method() === 'PATCH');
+  await page.mouse.click(box.x + box.width / 2, box.y + box.height / 2);
+  const pickedRes = await picked;
+  assert.equal(pickedRes.status(), 200);
+  const pickedAxis = (await pickedRes.json()).axis;
+  // The default view looks at the object from +x, -y, +z: the way in comes from there.
+  assert.ok(pickedAxis[0] < 0 && pickedAxis[1] > 0 && pickedAxis[2] < 0, `picked axis ${pickedAxis}`);
+  await page.screenshot({ path: shot('04-cone-picked') });
+  await page.keyboard.press('Control+z');
+  await page.waitForFunction((a) => document.querySelector('[data-testid=cone-axis]').textContent === a, axisBefore);
+  await settle(page);
   await page.screenshot({ path: shot('04-cone') });
   const list = await server.api('GET', `/constraints?object_id=${state.plyObject.id}`);
   assert.equal(list.status, 200, list.text);

@@ -298,8 +298,7 @@ export class Workbench {
   private async followHash(initial = false): Promise<void> {
     const m = /^#\/objects\/([^/]+)(?:\/sets\/([^/]+))?/.exec(location.hash);
     if (m) {
-      const [_, oid, sid] = m;
-      void _;
+      const [, oid, sid] = m;
       const objectId = this.objects.find((o) => String(o.id) === decodeURIComponent(oid))?.id ?? (/^\d+$/.test(oid) ? Number(oid) : decodeURIComponent(oid));
       const setId = sid ? (/^\d+$/.test(sid) ? Number(sid) : decodeURIComponent(sid)) : undefined;
       if (String(this.object?.id) !== String(objectId)) await this.loadObject(objectId, setId);
