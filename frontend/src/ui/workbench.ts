@@ -150,6 +150,7 @@ export class Workbench {
       h('option', { value: 'height' }, 'height'), h('option', { value: 'normal' }, 'normal'), h('option', { value: 'plain' }, 'plain'));
     colorSel.addEventListener('change', () => this.viewer.setColorMode(colorSel.value as ColorMode));
     const size = h('input', { type: 'range', min: 1, max: 12, step: 0.5, value: 3, testid: 'point-size' });
+    this.pointSize = size;
     size.addEventListener('input', () => this.viewer.setPointSize(Number(size.value)));
     const gridToggle = h('input', { type: 'checkbox', checked: true, testid: 'grid-toggle' });
     gridToggle.addEventListener('change', () => this.viewer.setGridVisible(gridToggle.checked));
@@ -246,6 +247,12 @@ export class Workbench {
   }
 
   private uploadScale!: HTMLInputElement;
+  private pointSize!: HTMLInputElement;
+
+  private setPointSize(px: number): void {
+    this.pointSize.value = String(px);
+    this.viewer.setPointSize(px);
+  }
 
   private toast(msg: string): void {
     this.el.toast.textContent = msg;
@@ -347,7 +354,7 @@ export class Workbench {
       this.object = meta;
       this.cloud = cloud;
       this.viewer.setCloud(cloud);
-      this.viewer.setPointSize(cloud.count > 300_000 ? 1.5 : cloud.count > 50_000 ? 2 : 4);
+      this.setPointSize(cloud.count > 300_000 ? 1.5 : cloud.count > 50_000 ? 2 : 4);
       this.el.viewport.dataset.points = String(cloud.count);
       const d = cloud.bounds;
       this.el.objectInfo.textContent = `${cloud.count.toLocaleString()} points · ${fmt((d.max[0] - d.min[0]) * 100, 1)} × ${fmt((d.max[1] - d.min[1]) * 100, 1)} × ${fmt((d.max[2] - d.min[2]) * 100, 1)} cm · parsed in ${cloud.millis.toFixed(0)} ms`;
@@ -396,6 +403,8 @@ export class Workbench {
       geo.computeVertexNormals();
       const mesh = new THREE.Mesh(geo, new THREE.MeshStandardMaterial({ color: 0x9ea7b3, roughness: 0.7, metalness: 0.05, flatShading: false }));
       this.viewer.setMesh(mesh);
+      // Small points over a shaded surface: both stay readable.
+      this.setPointSize(Math.min(Number(this.pointSize.value), 2));
       this.el.viewport.dataset.mesh = '1';
     } catch {
       // A mesh that three's loaders cannot read is still shown as its points.
