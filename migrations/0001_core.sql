@@ -105,12 +105,13 @@ CREATE TABLE methods (
     description TEXT NOT NULL
 );
 INSERT INTO methods (name, description) VALUES
-    ('capgrasp', 'CAPGrasp: approach-constrained sampler (paper, section IV)'),
-    ('capgrasp-cr', 'CAPGrasp with constrained refinement'),
-    ('capgrasp-ur', 'CAPGrasp with unconstrained refinement'),
-    ('graspnet', 'Unconstrained 6-DoF GraspNet baseline'),
-    ('graspnet-filter', 'Unconstrained sampler, grasps outside the cone discarded'),
-    ('analytic', 'Analytic antipodal sampler'),
+    ('capgrasp-nr', 'CAPGrasp: approach-constrained CVAE sampler, no refinement'),
+    ('capgrasp-cr', 'CAPGrasp with constrained Metropolis-Hastings refinement'),
+    ('capgrasp-ur', 'CAPGrasp with unconstrained Metropolis-Hastings refinement'),
+    ('graspnet-filter', 'Unconstrained 6-DoF GraspNet-style sampler, grasps outside the cone discarded'),
+    ('graspnet-filter-ur', 'graspnet-filter with unconstrained refinement'),
+    ('gonet-discrete', 'GoNet-style sampler conditioned on discrete approach bins'),
+    ('antipodal', 'Geometric antipodal sampler with in-cone hand search (GPD style)'),
     ('manual', 'Grasps placed by hand'),
     ('import', 'Grasps imported from a file');
 

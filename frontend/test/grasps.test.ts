@@ -60,8 +60,8 @@ describe('methodName', () => {
   it('folds the refinement choice into the CAPGrasp method name', () => {
     expect(methodName('capgrasp', 'constrained')).toBe('capgrasp-cr');
     expect(methodName('capgrasp', 'unconstrained')).toBe('capgrasp-ur');
-    expect(methodName('capgrasp', 'none')).toBe('capgrasp');
-    expect(methodName('graspnet', 'constrained')).toBe('graspnet');
+    expect(methodName('capgrasp', 'none')).toBe('capgrasp-nr');
+    expect(methodName('antipodal', 'constrained')).toBe('antipodal');
   });
 });
 

@@ -1,5 +1,6 @@
-// Sampling methods as the server names them (table `methods`). CAPGrasp's refinement
-// choice is part of the method name: capgrasp (none), capgrasp-ur, capgrasp-cr.
+// Sampling methods by their stable names (the server's method registry and table
+// `methods`). CAPGrasp's refinement choice is part of the method name:
+// capgrasp-nr (none), capgrasp-ur, capgrasp-cr.
 
 export type Refinement = 'none' | 'unconstrained' | 'constrained';
 
@@ -12,9 +13,9 @@ export interface MethodFamily {
 
 export const METHOD_FAMILIES: MethodFamily[] = [
   { id: 'capgrasp', label: 'CAPGrasp (cone-conditioned)', refinable: true },
-  { id: 'graspnet-filter', label: 'GraspNet, out-of-cone discarded', refinable: false },
-  { id: 'graspnet', label: 'GraspNet (unconstrained)', refinable: false },
-  { id: 'analytic', label: 'Analytic antipodal', refinable: false },
+  { id: 'graspnet-filter', label: 'GraspNet-style CVAE, out-of-cone discarded', refinable: false },
+  { id: 'gonet-discrete', label: 'GoNet-style discrete approach bins', refinable: false },
+  { id: 'antipodal', label: 'Geometric antipodal (GPD style)', refinable: false },
 ];
 
 export const REFINEMENTS: [Refinement, string][] = [
@@ -25,5 +26,5 @@ export const REFINEMENTS: [Refinement, string][] = [
 
 export function methodName(family: string, refinement: Refinement): string {
   if (family !== 'capgrasp') return family;
-  return refinement === 'constrained' ? 'capgrasp-cr' : refinement === 'unconstrained' ? 'capgrasp-ur' : 'capgrasp';
+  return refinement === 'constrained' ? 'capgrasp-cr' : refinement === 'unconstrained' ? 'capgrasp-ur' : 'capgrasp-nr';
 }
