@@ -33,8 +33,8 @@ pub fn router() -> Router<AppState> {
 const TERMINAL_EVENTS: [&str; 4] = ["succeeded", "failed", "cancelled", "dead"];
 const BACKLOG_BATCH: u32 = 1000;
 
-/// The project a job acts in: that of the object or grasp set its payload names, or
-/// an explicit `project_id`, or the caller's first writable project.
+/// The project a job acts in when the request names none: that of the object or grasp
+/// set its payload names, or the caller's first writable project.
 async fn project_of_payload(
     state: &AppState,
     who: &Principal,
@@ -50,9 +50,6 @@ async fn project_of_payload(
         let set = grasp_sets::get_grasp_set(&state.db, set_id).await?;
         who.require(state, set.project_id, Role::Viewer, "grasp set").await?;
         return Ok(set.project_id);
-    }
-    if let Some(project_id) = id_field("project_id") {
-        return Ok(project_id);
     }
     super::default_project(state, who, Role::Annotator).await
 }
@@ -80,8 +77,19 @@ pub async fn enqueue(
             .as_i64()
             .ok_or_else(|| ApiError::unprocessable("priority must be an integer"))?,
     };
+    // `project_id` places the job; it is the job record's, not the kind's payload.
+    let explicit_project = match payload.remove("project_id") {
+        None => None,
+        Some(v) => Some(
+            v.as_i64()
+                .ok_or_else(|| ApiError::unprocessable("project_id must be an integer"))?,
+        ),
+    };
     let payload = serde_json::Value::Object(payload);
-    let project_id = project_of_payload(&state, &who, &payload).await?;
+    let project_id = match explicit_project {
+        Some(p) => p,
+        None => project_of_payload(&state, &who, &payload).await?,
+    };
     who.require(&state, project_id, Role::Annotator, "project").await?;
     let job = NewJob::new(kind, payload)
         .priority(priority)
