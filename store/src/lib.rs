@@ -10,6 +10,7 @@ pub mod activity;
 pub mod annotations;
 pub mod blobs;
 pub mod constraints;
+pub mod dashboards;
 pub mod db;
 pub mod grasp_sets;
 pub mod idempotency;
