@@ -260,8 +260,16 @@ impl Scan {
     /// Normals come from the triangles for meshes and are kept for clouds that had them.
     pub fn to_cloud(&self, n: usize, seed: u64) -> Scan {
         let (points, normals, colors) = if self.is_mesh() {
+            // Readers guarantee valid indices; a hand-built scan might not.
+            let n_points = self.points.len();
+            let valid: Vec<[u32; 3]> = self
+                .triangles
+                .iter()
+                .copied()
+                .filter(|t| t.iter().all(|&i| (i as usize) < n_points))
+                .collect();
             let (dense, dense_normals) =
-                sample_surface(&self.points, &self.triangles, n.saturating_mul(8), seed);
+                sample_surface(&self.points, &valid, n.saturating_mul(8), seed);
             let keep = farthest_point_sample(&dense, n, seed ^ 0x9e37_79b9_7f4a_7c15);
             (
                 keep.iter().map(|&i| dense[i]).collect(),
