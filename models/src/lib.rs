@@ -15,6 +15,7 @@ pub mod nets;
 pub mod refine;
 pub mod sampler;
 pub mod task;
+pub mod train;
 pub mod training_set;
 pub mod weights;
 

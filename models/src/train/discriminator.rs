@@ -1,0 +1,293 @@
+//! Training the discriminator on positives, perturbed hard negatives and simulated
+//! failures (about 30/40/30, as in the 6-DoF GraspNet reference code).
+//!
+//! Hard negatives come from the training set's `hard_negatives` and, when a
+//! [`GraspLabeler`] is given, from perturbing positives once before training
+//! (translation up to 3 cm per axis, rotation up to 0.6 rad) and keeping the
+//! perturbations the labeller calls failures. When a pool is empty its share is
+//! spread over the others.
+
+use std::path::Path;
+
+use candle_core::Tensor;
+use candle_nn::Optimizer;
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use super::common::{
+    Checkpoint, Conditioned, EpochRecord, TrainConfig, TrainReport, condition, cpu, names, optimizer, perturb,
+    prepare_views, set_lr,
+};
+use crate::conditioning::{PreparedCloud, control_points_f32};
+use crate::error::ModelError;
+use crate::geometry::Grasp;
+use crate::loss::bce_with_logits;
+use crate::metrics::{accuracy, roc_auc};
+use crate::nets::pointnet2::points_tensor;
+use crate::nets::{BatchGrouping, Discriminator, DiscriminatorConfig, GroupingSample};
+use crate::task::Task;
+use crate::training_set::TrainingSet;
+use crate::weights::{self, build_discriminator};
+
+/// Labels grasps of `set.objects[object]` (object frame) by simulation: true = success.
+pub trait GraspLabeler: Sync {
+    fn label(&self, object: usize, grasps: &[Grasp]) -> Vec<bool>;
+}
+
+/// Shares of the three sample kinds per batch.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SampleMix {
+    pub positives: f64,
+    pub hard_negatives: f64,
+    pub failures: f64,
+}
+
+impl Default for SampleMix {
+    fn default() -> Self {
+        Self {
+            positives: 0.3,
+            hard_negatives: 0.4,
+            failures: 0.3,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct DiscriminatorTrainConfig {
+    pub model: DiscriminatorConfig,
+    pub training: TrainConfig,
+    pub mix: SampleMix,
+    /// Perturbation bounds for labeller-made hard negatives.
+    pub perturb_translation: f64,
+    pub perturb_rotation: f64,
+    /// Perturbed positives labelled per object (with a labeller).
+    pub perturbed_per_object: usize,
+}
+
+impl Default for DiscriminatorTrainConfig {
+    fn default() -> Self {
+        Self {
+            model: DiscriminatorConfig::small(),
+            training: TrainConfig::default(),
+            mix: SampleMix::default(),
+            perturb_translation: 0.03,
+            perturb_rotation: 0.6,
+            perturbed_per_object: 100,
+        }
+    }
+}
+
+/// (slot, object, grasp) pools of one side of the split.
+struct Pools {
+    pools: [Vec<(usize, usize, Grasp)>; 3],
+}
+
+impl Pools {
+    fn new(
+        set: &TrainingSet,
+        objects: &[usize],
+        labeler: Option<&dyn GraspLabeler>,
+        cfg: &DiscriminatorTrainConfig,
+        task: &dyn Task,
+    ) -> Result<Self, ModelError> {
+        let mut pools: [Vec<(usize, usize, Grasp)>; 3] = Default::default();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.training.seed ^ 0x4E6A);
+        for (slot, &o) in objects.iter().enumerate() {
+            let obj = &set.objects[o];
+            pools[0].extend(obj.positives().map(|g| (slot, o, *g)));
+            pools[2].extend(obj.failures().map(|g| (slot, o, *g)));
+            pools[1].extend(obj.hard_negatives.iter().map(|g| (slot, o, *g)));
+            if let Some(l) = labeler {
+                task.checkpoint(0.0, &format!("labelling perturbed grasps of {}", obj.name))?;
+                let pos: Vec<Grasp> = obj.positives().copied().collect();
+                if pos.is_empty() {
+                    continue;
+                }
+                let perturbed: Vec<Grasp> = (0..cfg.perturbed_per_object)
+                    .map(|i| perturb(&pos[i % pos.len()], cfg.perturb_translation, cfg.perturb_rotation, &mut rng))
+                    .collect();
+                let labels = l.label(o, &perturbed);
+                for (g, ok) in perturbed.iter().zip(labels) {
+                    if !ok {
+                        pools[1].push((slot, o, *g));
+                    }
+                }
+            }
+        }
+        Ok(Self { pools })
+    }
+
+    /// Draw one (slot, object, grasp, label) by the mix.
+    fn draw<R: Rng>(&self, mix: &SampleMix, rng: &mut R) -> Option<(usize, usize, Grasp, bool)> {
+        let w = [mix.positives, mix.hard_negatives, mix.failures];
+        let total: f64 = (0..3).filter(|&k| !self.pools[k].is_empty()).map(|k| w[k].max(0.0)).sum();
+        if total <= 0.0 {
+            return None;
+        }
+        let mut u = rng.random::<f64>() * total;
+        for k in 0..3 {
+            if self.pools[k].is_empty() {
+                continue;
+            }
+            if u < w[k].max(0.0) || k == 2 {
+                let (s, o, g) = self.pools[k][rng.random_range(0..self.pools[k].len())];
+                return Some((s, o, g, k == 0));
+            }
+            u -= w[k].max(0.0);
+        }
+        let k = (0..3).rev().find(|&k| !self.pools[k].is_empty())?;
+        let (s, o, g) = self.pools[k][rng.random_range(0..self.pools[k].len())];
+        Some((s, o, g, k == 0))
+    }
+
+    fn sizes(&self) -> [usize; 3] {
+        [self.pools[0].len(), self.pools[1].len(), self.pools[2].len()]
+    }
+}
+
+fn logits(net: &Discriminator, items: &[(Conditioned, bool)], views: &[Vec<PreparedCloud>]) -> Result<Tensor, ModelError> {
+    let dev = cpu();
+    let prefix: Vec<Vec<nalgebra::Point3<f32>>> = items.iter().map(|(c, _)| control_points_f32(&c.grasp)).collect();
+    let samples: Vec<GroupingSample<'_>> = items
+        .iter()
+        .zip(&prefix)
+        .map(|((c, _), p)| GroupingSample {
+            grouping: &views[c.view.0][c.view.1].grouping,
+            cloud: &c.cloud,
+            prefix: p,
+        })
+        .collect();
+    let g = BatchGrouping::new(&net.config().backbone, &samples, &dev)?;
+    let clouds: Vec<&[nalgebra::Point3<f32>]> = items.iter().map(|(c, _)| c.cloud.as_slice()).collect();
+    let pos = g.positions(
+        Some(&points_tensor(&prefix, &dev)?),
+        &BatchGrouping::clouds_tensor(&clouds, &dev)?,
+    )?;
+    Ok(net.forward(&g, &pos)?)
+}
+
+fn labels_tensor(items: &[(Conditioned, bool)]) -> Result<Tensor, ModelError> {
+    let v: Vec<f32> = items.iter().map(|(_, l)| if *l { 1.0 } else { 0.0 }).collect();
+    Ok(Tensor::from_vec(v, items.len(), &cpu())?)
+}
+
+/// Train the discriminator on `set`, writing checkpoints into `out`.
+pub fn train_discriminator(
+    set: &TrainingSet,
+    config: &DiscriminatorTrainConfig,
+    labeler: Option<&dyn GraspLabeler>,
+    out: &Path,
+    resume: bool,
+    task: &dyn Task,
+) -> Result<TrainReport, ModelError> {
+    let tc = &config.training;
+    tc.validate()?;
+    config.model.backbone.validate()?;
+    set.validate()?;
+    let (train_idx, mut val_idx) = set.split(tc.validation_fraction, tc.seed);
+    if val_idx.is_empty() {
+        val_idx = train_idx.clone();
+    }
+    let train_pools = Pools::new(set, &train_idx, labeler, config, task)?;
+    let val_pools = Pools::new(set, &val_idx, labeler, config, task)?;
+    let [p, h, f] = train_pools.sizes();
+    if p == 0 || h + f == 0 {
+        return Err(ModelError::BadTrainingSet(format!(
+            "the discriminator needs successes and failures: {p} positives, {h} hard negatives, {f} failures"
+        )));
+    }
+    let train_views = prepare_views(set, &train_idx, &config.model.backbone, task)?;
+    let val_views = prepare_views(set, &val_idx, &config.model.backbone, task)?;
+
+    let dev = cpu();
+    let (net, mut varmap) = build_discriminator(&config.model, &dev)?;
+    let cfg_json = serde_json::to_value(config).map_err(|e| ModelError::BadConfig(e.to_string()))?;
+    let ckpt = Checkpoint {
+        dir: out,
+        weights: weights::DISCRIMINATOR_WEIGHTS,
+        config: weights::DISCRIMINATOR_CONFIG,
+        state: "discriminator_state.json",
+    };
+    let mut state = ckpt.start(&cfg_json, &mut varmap, resume)?;
+    let mut opt = optimizer(&varmap, tc)?;
+    let alpha_max = tc.alpha_max_deg.to_radians();
+    let per_epoch = if tc.samples_per_epoch == 0 { p + h + f } else { tc.samples_per_epoch };
+    let steps_per_epoch = per_epoch.div_ceil(tc.batch_size);
+    let total_steps = steps_per_epoch * tc.epochs;
+
+    let mut vrng = tc.validation_rng();
+    let val_items: Vec<(Conditioned, bool)> = (0..tc.validation_samples)
+        .filter_map(|_| {
+            let (slot, o, g, l) = val_pools.draw(&config.mix, &mut vrng)?;
+            Some((condition(set, o, slot, &val_views, &g, alpha_max, &mut vrng), l))
+        })
+        .collect();
+
+    for epoch in state.epochs_done..tc.epochs {
+        let t0 = super::common::Clock::start();
+        let mut rng = tc.epoch_rng(epoch);
+        let mut sum = 0.0;
+        let mut count = 0usize;
+        let mut lr = tc.lr_at(epoch * steps_per_epoch, total_steps);
+        for bi in 0..steps_per_epoch {
+            let step = epoch * steps_per_epoch + bi;
+            lr = tc.lr_at(step, total_steps);
+            set_lr(&mut opt, lr);
+            let m = tc.batch_size.min(per_epoch - bi * tc.batch_size);
+            let items: Vec<(Conditioned, bool)> = (0..m)
+                .filter_map(|_| {
+                    let (slot, o, g, l) = train_pools.draw(&config.mix, &mut rng)?;
+                    Some((condition(set, o, slot, &train_views, &g, alpha_max, &mut rng), l))
+                })
+                .collect();
+            let loss = bce_with_logits(&logits(&net, &items, &train_views)?, &labels_tensor(&items)?)?;
+            opt.backward_step(&loss)?;
+            let l = loss.to_scalar::<f32>()? as f64;
+            sum += l * items.len() as f64;
+            count += items.len();
+            task.checkpoint(
+                0.05 + 0.95 * (step + 1) as f64 / total_steps as f64,
+                &format!("discriminator epoch {}/{} loss {l:.4}", epoch + 1, tc.epochs),
+            )?;
+        }
+        let mut vsum = 0.0;
+        let mut scores = Vec::with_capacity(val_items.len());
+        for chunk in val_items.chunks(tc.batch_size) {
+            let lg = logits(&net, chunk, &val_views)?;
+            vsum += bce_with_logits(&lg, &labels_tensor(chunk)?)?.to_scalar::<f32>()? as f64 * chunk.len() as f64;
+            let probs: Vec<f32> = lg.to_vec1::<f32>()?.iter().map(|x| 1.0 / (1.0 + (-x).exp())).collect();
+            scores.extend(probs);
+        }
+        let labels: Vec<bool> = val_items.iter().map(|(_, l)| *l).collect();
+        let record = EpochRecord {
+            epoch: epoch + 1,
+            train_loss: sum / count.max(1) as f64,
+            validation_loss: vsum / val_items.len().max(1) as f64,
+            learning_rate: lr,
+            seconds: t0.seconds(),
+            validation_auc: roc_auc(&scores, &labels),
+            validation_accuracy: Some(accuracy(&scores, &labels)),
+        };
+        task.progress(
+            0.05 + 0.95 * ((epoch + 1) * steps_per_epoch) as f64 / total_steps as f64,
+            &format!(
+                "discriminator epoch {} train {:.4} val {:.4} auc {:.3}",
+                epoch + 1,
+                record.train_loss,
+                record.validation_loss,
+                record.validation_auc.unwrap_or(f64::NAN)
+            ),
+        );
+        state.history.push(record);
+        state.epochs_done = epoch + 1;
+        state.elapsed_s += t0.seconds();
+        ckpt.save(&varmap, &cfg_json, &set.recipe, &state)?;
+    }
+    Ok(TrainReport {
+        epochs: state.history.clone(),
+        elapsed_s: state.elapsed_s,
+        train_objects: names(set, &train_idx),
+        validation_objects: names(set, &val_idx),
+    })
+}

@@ -1,0 +1,215 @@
+//! Training the CAPGrasp CVAE with on-the-fly cone labels (Algorithm 1).
+
+use std::path::Path;
+
+use candle_core::Tensor;
+use candle_nn::Optimizer;
+use rand::Rng;
+use rand_distr::StandardNormal;
+use rand::seq::SliceRandom;
+use serde::{Deserialize, Serialize};
+
+use super::common::{
+    Checkpoint, Clock, Conditioned, EpochRecord, TrainConfig, TrainReport, condition, cpu, names, optimizer,
+    prepare_views, set_lr,
+};
+use crate::conditioning::{PreparedCloud, control_point_targets, grasp_features};
+use crate::error::ModelError;
+use crate::geometry::PANDA_CONTROL_POINTS;
+use crate::loss::{control_point_l1, control_points_tensor, kl_divergence};
+use crate::nets::{BatchGrouping, Cvae, CvaeConfig, GroupingSample};
+use crate::task::Task;
+use crate::training_set::TrainingSet;
+use crate::weights::{self, build_cvae};
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SamplerTrainConfig {
+    pub model: CvaeConfig,
+    pub training: TrainConfig,
+    /// KL weight beta (the paper: 1e-2).
+    pub beta: f64,
+}
+
+impl Default for SamplerTrainConfig {
+    fn default() -> Self {
+        Self {
+            model: CvaeConfig::small(),
+            training: TrainConfig::default(),
+            beta: 1e-2,
+        }
+    }
+}
+
+/// Loss terms of one batch (means over the batch).
+struct BatchLoss {
+    total: Tensor,
+    reconstruction: f64,
+}
+
+fn batch_loss<R: Rng>(
+    net: &Cvae,
+    items: &[Conditioned],
+    views: &[Vec<PreparedCloud>],
+    beta: f64,
+    rng: &mut R,
+) -> Result<BatchLoss, ModelError> {
+    let dev = cpu();
+    let m = items.len();
+    let scale = net.config().backbone.global_scale;
+    let samples: Vec<GroupingSample<'_>> = items
+        .iter()
+        .map(|c| GroupingSample {
+            grouping: &views[c.view.0][c.view.1].grouping,
+            cloud: &c.cloud,
+            prefix: &[],
+        })
+        .collect();
+    let g = BatchGrouping::new(&net.config().backbone, &samples, &dev)?;
+    let clouds: Vec<&[nalgebra::Point3<f32>]> = items.iter().map(|c| c.cloud.as_slice()).collect();
+    let pos = g.positions(None, &BatchGrouping::clouds_tensor(&clouds, &dev)?)?;
+    let gf: Vec<f32> = items.iter().flat_map(|c| grasp_features(&c.grasp, scale)).collect();
+    let gf = Tensor::from_vec(gf, (m, 7), &dev)?;
+    let alpha = Tensor::from_vec(items.iter().map(|c| c.alpha as f32).collect::<Vec<_>>(), (m, 1), &dev)?;
+    let (mu, logvar) = net.encode(&g, &pos, &gf, &alpha)?;
+    // Reparameterisation: z = mu + sigma * eps.
+    let eps: Vec<f32> = (0..m * net.config().latent).map(|_| rng.sample(StandardNormal)).collect();
+    let eps = Tensor::from_vec(eps, mu.shape(), &dev)?;
+    let z = (&mu + (logvar.affine(0.5, 0.0)?.exp()? * eps)?)?;
+    let d = net.decode(&g, &pos, &z, &alpha)?;
+    let pred = control_points_tensor(&d.quaternion, &d.translation, &PANDA_CONTROL_POINTS)?;
+    let grasps: Vec<_> = items.iter().map(|c| c.grasp).collect();
+    let (a, b) = control_point_targets(&grasps);
+    let ta = Tensor::from_vec(a, (m, 6, 3), &dev)?;
+    let tb = Tensor::from_vec(b, (m, 6, 3), &dev)?;
+    let rec = control_point_l1(&pred, &ta, &tb)?.mean_all()?;
+    let kl = kl_divergence(&mu, &logvar)?.mean_all()?;
+    let total = (&rec + (kl * beta)?)?;
+    Ok(BatchLoss {
+        reconstruction: rec.to_scalar::<f32>()? as f64,
+        total,
+    })
+}
+
+/// (object, grasp index) of every positive of the given objects.
+fn positives(set: &TrainingSet, objects: &[usize]) -> Vec<(usize, usize, usize)> {
+    let mut out = Vec::new();
+    for (slot, &o) in objects.iter().enumerate() {
+        for (gi, ok) in set.objects[o].success.iter().enumerate() {
+            if *ok {
+                out.push((slot, o, gi));
+            }
+        }
+    }
+    out
+}
+
+/// Train the sampler on `set`, writing checkpoints into `out`. With `resume`, a
+/// checkpoint with the same configuration in `out` is continued.
+pub fn train_sampler(
+    set: &TrainingSet,
+    config: &SamplerTrainConfig,
+    out: &Path,
+    resume: bool,
+    task: &dyn Task,
+) -> Result<TrainReport, ModelError> {
+    let tc = &config.training;
+    tc.validate()?;
+    config.model.backbone.validate()?;
+    set.validate()?;
+    let (train_idx, mut val_idx) = set.split(tc.validation_fraction, tc.seed);
+    if val_idx.is_empty() {
+        // A single object: validate on its own grasps with fresh cone labels.
+        val_idx = train_idx.clone();
+    }
+    let train_pos = positives(set, &train_idx);
+    let val_pos = positives(set, &val_idx);
+    if train_pos.is_empty() {
+        return Err(ModelError::BadTrainingSet("the training objects have no successful grasps".into()));
+    }
+    let train_views = prepare_views(set, &train_idx, &config.model.backbone, task)?;
+    let val_views = prepare_views(set, &val_idx, &config.model.backbone, task)?;
+
+    let dev = cpu();
+    let (net, mut varmap) = build_cvae(&config.model, &dev)?;
+    let cfg_json = serde_json::to_value(config).map_err(|e| ModelError::BadConfig(e.to_string()))?;
+    let ckpt = Checkpoint {
+        dir: out,
+        weights: weights::SAMPLER_WEIGHTS,
+        config: weights::SAMPLER_CONFIG,
+        state: "sampler_state.json",
+    };
+    let mut state = ckpt.start(&cfg_json, &mut varmap, resume)?;
+    let mut opt = optimizer(&varmap, tc)?;
+    let alpha_max = tc.alpha_max_deg.to_radians();
+    let per_epoch = if tc.samples_per_epoch == 0 { train_pos.len() } else { tc.samples_per_epoch };
+    let steps_per_epoch = per_epoch.div_ceil(tc.batch_size);
+    let total_steps = steps_per_epoch * tc.epochs;
+
+    // A fixed validation set: the same cone labels every epoch.
+    let mut vrng = tc.validation_rng();
+    let val_items: Vec<Conditioned> = (0..tc.validation_samples.min(val_pos.len().max(1) * 4))
+        .filter_map(|_| {
+            let &(slot, o, gi) = val_pos.get(vrng.random_range(0..val_pos.len().max(1)))?;
+            Some(condition(set, o, slot, &val_views, &set.objects[o].grasps[gi], alpha_max, &mut vrng))
+        })
+        .collect();
+
+    for epoch in state.epochs_done..tc.epochs {
+        let t0 = Clock::start();
+        let mut rng = tc.epoch_rng(epoch);
+        let mut order: Vec<usize> = (0..train_pos.len()).collect();
+        order.shuffle(&mut rng);
+        let picks: Vec<usize> = (0..per_epoch).map(|i| order[i % order.len()]).collect();
+        let mut sum = 0.0;
+        let mut lr = tc.lr_at(epoch * steps_per_epoch, total_steps);
+        for (bi, batch) in picks.chunks(tc.batch_size).enumerate() {
+            let step = epoch * steps_per_epoch + bi;
+            lr = tc.lr_at(step, total_steps);
+            set_lr(&mut opt, lr);
+            let items: Vec<Conditioned> = batch
+                .iter()
+                .map(|&k| {
+                    let (slot, o, gi) = train_pos[k];
+                    condition(set, o, slot, &train_views, &set.objects[o].grasps[gi], alpha_max, &mut rng)
+                })
+                .collect();
+            let loss = batch_loss(&net, &items, &train_views, config.beta, &mut rng)?;
+            opt.backward_step(&loss.total)?;
+            sum += loss.total.to_scalar::<f32>()? as f64 * batch.len() as f64;
+            task.checkpoint(
+                0.05 + 0.95 * (step + 1) as f64 / total_steps as f64,
+                &format!("sampler epoch {}/{} loss {:.4} (rec {:.4})", epoch + 1, tc.epochs, loss.total.to_scalar::<f32>()?, loss.reconstruction),
+            )?;
+        }
+        let mut vsum = 0.0;
+        let mut eps_rng = tc.validation_rng();
+        for chunk in val_items.chunks(tc.batch_size) {
+            let l = batch_loss(&net, chunk, &val_views, config.beta, &mut eps_rng)?;
+            vsum += l.total.to_scalar::<f32>()? as f64 * chunk.len() as f64;
+        }
+        let record = EpochRecord {
+            epoch: epoch + 1,
+            train_loss: sum / picks.len().max(1) as f64,
+            validation_loss: vsum / val_items.len().max(1) as f64,
+            learning_rate: lr,
+            seconds: t0.seconds(),
+            validation_auc: None,
+            validation_accuracy: None,
+        };
+        task.progress(
+            0.05 + 0.95 * ((epoch + 1) * steps_per_epoch) as f64 / total_steps as f64,
+            &format!("sampler epoch {} train {:.4} val {:.4}", epoch + 1, record.train_loss, record.validation_loss),
+        );
+        state.history.push(record);
+        state.epochs_done = epoch + 1;
+        state.elapsed_s += t0.seconds();
+        ckpt.save(&varmap, &cfg_json, &set.recipe, &state)?;
+    }
+    Ok(TrainReport {
+        epochs: state.history.clone(),
+        elapsed_s: state.elapsed_s,
+        train_objects: names(set, &train_idx),
+        validation_objects: names(set, &val_idx),
+    })
+}
