@@ -51,5 +51,60 @@ fn main() {
                 .or_insert(0usize) += 1;
         }
         println!("verdict x label: {verdicts:?}");
+        for want in [true, false] {
+            for (name, f) in [
+                (
+                    "width",
+                    (|o: &capgrasp_sim::Outcome| o.closing_width.unwrap_or(-1.0))
+                        as fn(&capgrasp_sim::Outcome) -> f64,
+                ),
+                ("quality", |o: &capgrasp_sim::Outcome| o.quality),
+                ("rays", |o: &capgrasp_sim::Outcome| {
+                    o.contacts
+                        .iter()
+                        .map(|c| c.rays as f64)
+                        .fold(f64::INFINITY, f64::min)
+                }),
+                ("slip", |o: &capgrasp_sim::Outcome| {
+                    o.object_motion.map(|m| m.shaking_linear).unwrap_or(-1.0)
+                }),
+                ("closing_motion", |o: &capgrasp_sim::Outcome| {
+                    o.object_motion.map(|m| m.closing_linear).unwrap_or(-1.0)
+                }),
+            ] {
+                let mut v: Vec<f64> = outcomes
+                    .iter()
+                    .zip(data.labels.as_ref().unwrap())
+                    .filter(|(_, l)| **l == want)
+                    .map(|(o, _)| f(o))
+                    .collect();
+                v.sort_by(f64::total_cmp);
+                let q = |p: f64| v[((v.len() - 1) as f64 * p) as usize];
+                println!(
+                    "label {want}: {name} 10% {:.3} 25% {:.3} 50% {:.3} 75% {:.3} 90% {:.3}",
+                    q(0.1),
+                    q(0.25),
+                    q(0.5),
+                    q(0.75),
+                    q(0.9)
+                );
+            }
+            let mut mus: Vec<f64> = outcomes
+                .iter()
+                .zip(data.labels.as_ref().unwrap())
+                .filter(|(_, l)| **l == want)
+                .map(|(o, _)| o.min_mu.unwrap_or(f64::INFINITY))
+                .collect();
+            mus.sort_by(f64::total_cmp);
+            let q = |f: f64| mus[((mus.len() - 1) as f64 * f) as usize];
+            println!(
+                "label {want}: min_mu quantiles 10% {:.2} 25% {:.2} 50% {:.2} 75% {:.2} 90% {:.2}",
+                q(0.1),
+                q(0.25),
+                q(0.5),
+                q(0.75),
+                q(0.9)
+            );
+        }
     }
 }

@@ -254,28 +254,20 @@ fn close(object: &ObjectMesh, hand: &HandGeometry, pose: &Pose, tolerance: f32) 
     })
 }
 
-/// Smallest mu for which two contacts are antipodal: the line between them must lie in
-/// both friction cones (graspnetAPI / Dex-Net's two-contact force closure).
+/// Smallest mu for which two pad contacts hold the object: each flat pad pushes along
+/// the closing axis, so the closing axis must lie in both friction cones. (graspnetAPI /
+/// Dex-Net test the line between point contacts; with pads the contacts of one grasp
+/// sit at different heights of the pad and that line is not the squeeze direction.)
 pub fn antipodal_min_mu(plus: &Contact, minus: &Contact, closing_axis: &Vector3<f64>) -> f64 {
-    let pp = Vector3::from(plus.point);
-    let pm = Vector3::from(minus.point);
-    let d = pp - pm;
-    let u = if d.norm() > 1e-6 {
-        d.normalize()
-    } else {
-        *closing_axis
-    };
+    let u = closing_axis.normalize();
     let np = Vector3::from(plus.normal);
     let nm = Vector3::from(minus.normal);
-    // Inward normal at the + contact is -np, the squeeze there pushes along -u.
-    let cos_p = np.dot(&u).clamp(-1.0, 1.0);
-    let cos_m = (-nm).dot(&u).clamp(-1.0, 1.0);
-    let cos = cos_p.min(cos_m);
+    // The + pad touches a surface facing +x, the - pad one facing -x.
+    let cos = np.dot(&u).min(-nm.dot(&u)).clamp(-1.0, 1.0);
     if cos <= 1e-9 {
         return f64::INFINITY;
     }
-    let angle = cos.acos();
-    angle.tan()
+    cos.acos().tan()
 }
 
 /// Runs the whole analytic stage for one grasp (pose of the gripper in the object frame).

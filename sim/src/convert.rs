@@ -23,10 +23,6 @@ pub fn to_vec(v: Vector) -> Vector3<f64> {
     Vector3::new(v.x as f64, v.y as f64, v.z as f64)
 }
 
-pub fn to_point(v: Vector) -> Point3<f64> {
-    Point3::new(v.x as f64, v.y as f64, v.z as f64)
-}
-
 pub fn to_iso(p: &Pose) -> Isometry3<f64> {
     let r = p.rotation;
     Isometry3::from_parts(

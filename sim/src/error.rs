@@ -14,6 +14,8 @@ pub enum SimError {
     Acronym { path: String, reason: String },
     #[error("cannot write ACRONYM file {path}: {reason}")]
     AcronymWrite { path: String, reason: String },
+    #[error("cannot read grasp file {path}: {reason}")]
+    GraspFile { path: String, reason: String },
     #[error("the grasp list ({grasps}) and the label list ({labels}) differ in length")]
     LabelCount { grasps: usize, labels: usize },
 }

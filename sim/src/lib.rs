@@ -17,6 +17,7 @@ pub mod config;
 mod convert;
 pub mod error;
 pub mod evaluate;
+pub mod grasp_file;
 pub mod mesh;
 pub mod physics;
 

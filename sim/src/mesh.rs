@@ -101,6 +101,21 @@ impl ObjectMesh {
         })
     }
 
+    /// From a mesh read by the scan crate (already in metres); point clouds are refused.
+    pub fn from_scan(scan: &capgrasp_scan::Scan) -> Result<Self, SimError> {
+        if scan.triangles.is_empty() {
+            return Err(SimError::InvalidMesh(
+                "the file is a point cloud; evaluation needs a mesh with triangles".into(),
+            ));
+        }
+        let v = scan
+            .points
+            .iter()
+            .map(|p| Point3::new(p.x as f64, p.y as f64, p.z as f64))
+            .collect();
+        Self::new(v, scan.triangles.clone())
+    }
+
     /// Same as [`ObjectMesh::new`] with every vertex multiplied by `scale` (metres per unit).
     pub fn scaled(
         vertices: &[Point3<f64>],

@@ -9,13 +9,18 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod evaluate;
 mod inspect;
 mod serve;
 mod token;
 mod worker;
 
 #[derive(Parser, Debug)]
-#[command(name = "capgrasp", version, about = "Approach-constrained 6-DoF grasp sampling (CAPGrasp) as a service")]
+#[command(
+    name = "capgrasp",
+    version,
+    about = "Approach-constrained 6-DoF grasp sampling (CAPGrasp) as a service"
+)]
 pub struct Cli {
     /// Print one JSON object on stdout instead of human output.
     #[arg(long, global = true)]
@@ -28,6 +33,8 @@ pub struct Cli {
 pub enum Command {
     /// Read a scan or mesh and print what was found.
     Inspect(inspect::Args),
+    /// Evaluate grasps on an object in simulation (analytic and/or physics stage).
+    Evaluate(evaluate::Args),
     /// Run the web service (REST API, frontend, job workers).
     Serve(serve::Args),
     /// Manage API tokens.
@@ -77,6 +84,7 @@ pub fn main() -> ExitCode {
     let json = cli.json;
     let result = match cli.command {
         Command::Inspect(args) => inspect::run(args),
+        Command::Evaluate(args) => evaluate::run(args),
         Command::Serve(args) => serve::run(args),
         Command::Token(args) => token::run(args),
         Command::Worker(args) => worker::run(args),
@@ -92,8 +100,15 @@ pub fn main() -> ExitCode {
         }
         Err(e) => {
             if json {
-                let kind = if e.exit_code() == 2 { "bad_input" } else { "failed" };
-                eprintln!("{}", serde_json::json!({"error": kind, "message": e.to_string()}));
+                let kind = if e.exit_code() == 2 {
+                    "bad_input"
+                } else {
+                    "failed"
+                };
+                eprintln!(
+                    "{}",
+                    serde_json::json!({"error": kind, "message": e.to_string()})
+                );
             } else {
                 eprintln!("error: {e}");
             }
