@@ -54,7 +54,7 @@ pub fn sample_surface(
         total += 0.5 * (b - a).cross(&(c - a)).norm();
         cumulative.push(total);
     }
-    if !(total > 0.0) || n == 0 {
+    if total.is_nan() || total <= 0.0 || n == 0 {
         return (Vec::new(), Vec::new());
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);

@@ -47,13 +47,7 @@ pub(crate) fn read(bytes: &[u8], limits: &Limits) -> Result<RawScan, ScanError> 
             limit: limits.max_points as u64,
         });
     }
-    let options = tobj::LoadOptions {
-        triangulate: true,
-        single_index: false,
-        ignore_points: true,
-        ignore_lines: true,
-        ..Default::default()
-    };
+    let options = load_options();
     let mut reader = std::io::Cursor::new(bytes);
     // Materials are irrelevant to grasping; never touch the file system for them.
     let (models, _materials) = tobj::load_obj_buf(&mut reader, &options, |_| {
@@ -220,6 +214,18 @@ fn read_vertices_only(bytes: &[u8]) -> Result<RawScan, ScanError> {
         raw.colors = Some(colors);
     }
     Ok(raw)
+}
+
+/// Triangulated faces, separate position/normal indices, points and lines ignored.
+/// Set field by field: tobj's optional features (if any crate enables them) add fields.
+#[allow(clippy::field_reassign_with_default)]
+fn load_options() -> tobj::LoadOptions {
+    let mut options = tobj::LoadOptions::default();
+    options.triangulate = true;
+    options.single_index = false;
+    options.ignore_points = true;
+    options.ignore_lines = true;
+    options
 }
 
 /// The first face whose vertex index is out of range, for a precise message (tobj only

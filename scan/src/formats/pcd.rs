@@ -164,7 +164,7 @@ fn parse_header(bytes: &[u8], limits: &Limits) -> Result<Header, ScanError> {
                         p
                     }
                     (Some(p), None, _) => p,
-                    (None, Some(w), h) => w.checked_mul(h.unwrap_or(1)).unwrap_or(u64::MAX),
+                    (None, Some(w), h) => w.saturating_mul(h.unwrap_or(1)),
                     (None, None, _) => {
                         return Err(ScanError::malformed(
                             F,

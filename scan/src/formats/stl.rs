@@ -72,7 +72,7 @@ fn read_binary(bytes: &[u8], limits: &Limits) -> Result<RawScan, ScanError> {
     }
     let mut source = BinaryView::new(&bytes[..HEADER + count as usize * TRIANGLE]);
     let mesh = stl_io::read_stl(&mut source).map_err(|e| ScanError::malformed(F, e.to_string()))?;
-    Ok(to_raw(mesh, Encoding::BinaryLittleEndian, limits)?)
+    to_raw(mesh, Encoding::BinaryLittleEndian, limits)
 }
 
 fn read_ascii(bytes: &[u8], limits: &Limits) -> Result<RawScan, ScanError> {
