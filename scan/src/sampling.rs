@@ -89,10 +89,15 @@ mod tests {
         let pts: Vec<Point3<f32>> = (0..100).map(|i| Point3::new(i as f32, 0.0, 0.0)).collect();
         let a = farthest_point_sample(&pts, 3, 7);
         assert_eq!(a, farthest_point_sample(&pts, 3, 7));
-        let mut xs: Vec<usize> = a.clone();
-        xs.sort();
-        // The two ends of the segment are always among the three picks.
-        assert!(xs.contains(&0) && xs.contains(&99));
+        // The second pick is the end of the segment farthest from the (random) first.
+        let far_end = if a[0] < 50 { 99 } else { 0 };
+        assert_eq!(a[1], far_end, "{a:?}");
+        // Every pick is the point farthest from those before it.
+        let ten = farthest_point_sample(&pts, 10, 3);
+        for k in 1..ten.len() {
+            let gap = |i: usize| ten[..k].iter().map(|&j| i.abs_diff(j)).min().unwrap();
+            assert_eq!(gap(ten[k]), (0..100).map(gap).max().unwrap(), "{ten:?}");
+        }
         assert_eq!(farthest_point_sample(&pts, 500, 1).len(), 100);
     }
 
