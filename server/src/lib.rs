@@ -5,6 +5,7 @@
 //! - [`auth`], [`idempotency`], [`error`], [`extract`]: what every request goes through.
 //! - [`openapi`]: the generated OpenAPI document and the API page.
 //! - [`seed`]: first-start admin and demo data.
+//! - [`pages`]: the server-rendered dashboards under `/dash` (methods, runs, review).
 
 pub mod app;
 pub mod auth;
@@ -13,5 +14,6 @@ pub mod error;
 pub mod extract;
 pub mod idempotency;
 pub mod openapi;
+pub mod pages;
 pub mod routes;
 pub mod seed;
