@@ -12,13 +12,24 @@ fn main() {
     let mesh = common::load_obj(&common::shared(common::MUG_OBJ), d.scale.expect("scale"));
     let labels = d.labels.expect("labels");
     let cfg = EvalConfig {
-        stage: Stage::Analytic,
+        stage: Stage::Both,
         ..EvalConfig::default()
     };
-    let picked: Vec<usize> = (0..2000).filter(|i| labels[*i]).take(6).collect();
+    println!("pieces {}", mesh.convex_pieces().len());
+    let picked: Vec<usize> = (0..2000).filter(|i| labels[*i]).take(40).collect();
     let grasps: Vec<_> = picked.iter().map(|i| d.grasps[*i]).collect();
     let out = evaluate(&mesh, &grasps, &cfg, &Silent).expect("eval");
-    for (g, o) in grasps.iter().zip(&out) {
+    for (g, o) in grasps
+        .iter()
+        .zip(&out)
+        .filter(|(_, o)| o.verdict == capgrasp_sim::Verdict::NoGrip)
+        .take(5)
+    {
+        let r = capgrasp_sim::evaluate::replay(&mesh, None, g, &cfg).expect("replay");
+        println!(
+            "replay {:?} width {} motion {:?}",
+            r.verdict, r.closing_width, r.motion
+        );
         println!(
             "grasp p {:?} x {:?} z {:?}",
             g.position.as_slice(),

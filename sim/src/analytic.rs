@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
-use crate::config::AnalyticConfig;
+use crate::config::{AnalyticConfig, ContactNormal};
 use crate::convert;
 use crate::mesh::{Environment, ObjectMesh};
 
@@ -203,10 +203,18 @@ pub fn collision(
 /// First contact of each pad when closing; `None` when a side meets nothing.
 struct Closing {
     contacts: [Contact; 2],
+    /// Distance each pad travels to its first contact.
+    travel: [f64; 2],
     width: f64,
 }
 
-fn close(object: &ObjectMesh, hand: &HandGeometry, pose: &Pose, tolerance: f32) -> Option<Closing> {
+fn close(
+    object: &ObjectMesh,
+    hand: &HandGeometry,
+    pose: &Pose,
+    tolerance: f32,
+    normal_mode: ContactNormal,
+) -> Option<Closing> {
     let mesh = object.trimesh();
     let mut out: [Option<Contact>; 2] = [None, None];
     let mut dist = [0.0f32; 2];
@@ -232,13 +240,21 @@ fn close(object: &ObjectMesh, hand: &HandGeometry, pose: &Pose, tolerance: f32) 
             return None;
         }
         let (mut p, mut n, mut count) = (Vector::ZERO, Vector::ZERO, 0usize);
+        let mut best = (f32::NEG_INFINITY, -dir);
         for h in hits.iter().filter(|h| h.0 <= first + tolerance) {
             p += h.1;
             n += h.2;
             count += 1;
+            let align = -h.2.dot(dir);
+            if align > best.0 {
+                best = (align, h.2);
+            }
         }
         p /= count as f32;
-        let n = n.normalize_or(-dir);
+        let n = match normal_mode {
+            ContactNormal::Mean => n.normalize_or(-dir),
+            ContactNormal::Best => best.1,
+        };
         dist[k] = first;
         out[k] = Some(Contact {
             side: side as i8,
@@ -250,6 +266,7 @@ fn close(object: &ObjectMesh, hand: &HandGeometry, pose: &Pose, tolerance: f32) 
     let width = (hand.opening - dist[0] - dist[1]) as f64;
     Some(Closing {
         contacts: [out[0]?, out[1]?],
+        travel: [dist[0] as f64, dist[1] as f64],
         width,
     })
 }
@@ -293,9 +310,28 @@ pub fn analyze(
         return result;
     }
     let tol = cfg.contact_tolerance as f32;
-    let Some(closing) = close(object, hand, &pose, tol) else {
+    let Some(closing) = close(object, hand, &pose, tol, cfg.contact_normal) else {
         return result;
     };
+    // The object fills the opening (the pads' travels add up to less than twice the
+    // clearance): it touches the open fingers.
+    if closing.travel[0] + closing.travel[1] < 2.0 * cfg.min_pad_clearance {
+        let k = if closing.travel[0] <= closing.travel[1] {
+            0
+        } else {
+            1
+        };
+        let part = if k == 0 {
+            Part::FingerPlus
+        } else {
+            Part::FingerMinus
+        };
+        result.verdict = AnalyticVerdict::Collision {
+            part,
+            environment: false,
+        };
+        return result;
+    }
     if closing.width < cfg.min_closing_width {
         return result;
     }
@@ -336,7 +372,7 @@ pub fn analyze(
                     UnitQuaternion::from_scaled_axis(dr),
                 ) * Isometry3::from_parts(Translation3::from(-center), UnitQuaternion::identity());
             let p = convert::pose(&(grasp * local));
-            if let Some(c) = close(object, hand, &p, tol) {
+            if let Some(c) = close(object, hand, &p, tol, cfg.contact_normal) {
                 let axis = (grasp * local).rotation * Vector3::x();
                 total += margin(antipodal_min_mu(&c.contacts[0], &c.contacts[1], &axis));
             }

@@ -40,6 +40,14 @@ impl Default for GravityMode {
     }
 }
 
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ContactNormal {
+    #[default]
+    Best,
+    Mean,
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AnalyticConfig {
@@ -56,6 +64,15 @@ pub struct AnalyticConfig {
     /// The open gripper may come this close (m) to the object without counting as a
     /// collision: negative values shrink the gripper. Default 0.0.
     pub collision_margin: f64,
+    /// An object that fills the opening (the two pads' travels to first contact add up
+    /// to less than twice this, m) touches the open fingers: a collision. FleX (ACRONYM's
+    /// labels) keeps a collision distance of a few millimetres, and a grasp whose object
+    /// barely fits the opening fails there. Default 0.004.
+    pub min_pad_clearance: f64,
+    /// How a pad's contact normal is taken from its patch of ray hits: `best`, the hit
+    /// normal most aligned with the closing axis (a flat pad settles on an edge or a
+    /// facet it straddles), or `mean`, the patch's mean normal. Default `best`.
+    pub contact_normal: ContactNormal,
     /// Perturbed copies of each grasp for the robust quality (position sigma 2 mm,
     /// rotation sigma 3 degrees). Default 8; 0 makes the quality the single-grasp margin.
     pub quality_samples: usize,
@@ -72,6 +89,8 @@ impl Default for AnalyticConfig {
             friction: 1.0,
             mu_sweep: vec![0.2, 0.4, 0.6, 0.8, 1.0, 1.2],
             collision_margin: 0.0,
+            min_pad_clearance: 0.004,
+            contact_normal: ContactNormal::Best,
             quality_samples: 8,
             min_closing_width: 0.001,
         }
@@ -101,6 +120,10 @@ pub struct PhysicsConfig {
     /// spring of this stiffness (N/m) pre-loaded to the grip force, around the closed
     /// midpoint, so the object cannot drag both fingers sideways. Default 20000.
     pub hold_stiffness: f64,
+    /// Linear and angular damping (1/s) of the object while the fingers close, then 0:
+    /// the first pad to touch a thin part (a handle, a rim) must not fling a weightless
+    /// free-floating object out of the hand before the other pad arrives. Default 100.
+    pub closing_damping: f64,
     /// Maximum closing time, s; closing also ends once the fingers stop. Default 0.5.
     pub close_time: f64,
     /// Object density, kg/m^3. Default 150 (ACRONYM).
@@ -144,6 +167,7 @@ impl Default for PhysicsConfig {
             grip_force: 70.0,
             closing_speed: 0.1,
             hold_stiffness: 20000.0,
+            closing_damping: 100.0,
             close_time: 0.5,
             density: 150.0,
             friction: 1.0,
@@ -211,6 +235,9 @@ impl EvalConfig {
         if !a.collision_margin.is_finite() || a.collision_margin.abs() > 0.02 {
             return bad("analytic.collision_margin must be within +-0.02 m");
         }
+        if !(a.min_pad_clearance >= 0.0 && a.min_pad_clearance < 0.02) {
+            return bad("analytic.min_pad_clearance must be in [0, 0.02) m");
+        }
         if a.quality_samples > 256 {
             return bad("analytic.quality_samples must be at most 256");
         }
@@ -238,6 +265,7 @@ impl EvalConfig {
         let non_negative = [
             ("physics.friction", p.friction),
             ("physics.hold_time", p.hold_time),
+            ("physics.closing_damping", p.closing_damping),
             ("physics.shake_linear_accel", p.shake_linear_accel),
             ("physics.shake_linear_time", p.shake_linear_time),
             ("physics.shake_angular_accel", p.shake_angular_accel),

@@ -202,9 +202,12 @@ impl World {
             fingers[k] = fh;
         }
 
-        let object_body = w
-            .bodies
-            .insert(RigidBodyBuilder::dynamic().can_sleep(false));
+        let object_body = w.bodies.insert(
+            RigidBodyBuilder::dynamic()
+                .can_sleep(false)
+                .linear_damping(cfg.closing_damping as f32)
+                .angular_damping(cfg.closing_damping as f32),
+        );
         let object_groups = InteractionGroups::new(
             OBJECT_GROUP,
             HAND_GROUP | ENV_GROUP,
@@ -389,6 +392,9 @@ pub fn simulate(
     }
 
     world.hold(cfg);
+    let body = &mut world.w.bodies[world.object];
+    body.set_linear_damping(0.0);
+    body.set_angular_damping(0.0);
     if let GravityMode::AfterClosing { vector } = cfg.gravity {
         world.w.gravity = convert::vec(&Vector3::from(vector));
     }

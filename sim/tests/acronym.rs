@@ -66,10 +66,12 @@ fn acronym_frame_is_capgrasp_frame() {
         .map(|(g, _)| *g)
         .take(300)
         .collect();
-    let cfg = EvalConfig {
+    let mut cfg = EvalConfig {
         stage: Stage::Analytic,
         ..EvalConfig::default()
     };
+    // Only the geometry of closing matters here, not the clearance rule.
+    cfg.analytic.min_pad_clearance = 0.0;
     let closes = |grasps: &[capgrasp_models::Grasp]| {
         let out = evaluate(&mesh, grasps, &cfg, &Silent).unwrap();
         out.iter()
