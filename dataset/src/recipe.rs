@@ -1,0 +1,226 @@
+//! A recipe says which objects a dataset holds and how each is labelled and rendered.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use capgrasp_sim::{EvalConfig, Stage};
+
+use crate::antipodal::AntipodalConfig;
+use crate::camera::CameraConfig;
+use crate::error::DatasetError;
+use crate::format::{ObjectEntry, Split};
+use crate::objects::{self, ObjectSpec};
+use crate::seeds;
+
+/// Where some of a dataset's objects come from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ObjectSource {
+    /// `count` procedural objects, the shape kinds in turn.
+    Procedural { count: usize },
+    /// The mesh files of a folder in name order, after skipping `skip`, at most `limit`.
+    Directory {
+        path: PathBuf,
+        scale: f64,
+        #[serde(default)]
+        skip: usize,
+        #[serde(default)]
+        limit: Option<usize>,
+        /// Leave out meshes that are not closed and consistently oriented. Default true.
+        #[serde(default = "yes")]
+        require_closed: bool,
+    },
+    File { path: PathBuf, scale: f64 },
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl ObjectSource {
+    /// Parses the CLI form: `procedural:N`, a folder, or a file; `scale` applies to files.
+    pub fn parse(s: &str, scale: f64) -> Result<Self, DatasetError> {
+        if let Some(n) = s.strip_prefix("procedural:") {
+            let count = n
+                .parse()
+                .map_err(|_| DatasetError::BadInput(format!("in {s:?}: {n:?} is not a number of objects")))?;
+            return Ok(ObjectSource::Procedural { count });
+        }
+        let path = PathBuf::from(s);
+        if path.is_dir() {
+            Ok(ObjectSource::Directory { path, scale, skip: 0, limit: None, require_closed: true })
+        } else if path.is_file() {
+            Ok(ObjectSource::File { path, scale })
+        } else {
+            Err(DatasetError::BadInput(format!(
+                "{s:?} is neither procedural:N nor an existing mesh file or folder"
+            )))
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Recipe {
+    /// Root seed: every object's seed derives from it and the object's index.
+    pub seed: u64,
+    pub train: Vec<ObjectSource>,
+    pub held_out: Vec<ObjectSource>,
+    /// Labelled candidates per object.
+    pub grasps_per_object: usize,
+    /// Share of the candidates from antipodal sampling; the rest (and any antipodal
+    /// shortfall) are random poses near the surface.
+    pub antipodal_fraction: f64,
+    /// Random candidates put their pad centre within this distance (m) of the surface.
+    pub negative_radius: f64,
+    pub views_per_object: usize,
+    pub camera: CameraConfig,
+    pub antipodal: AntipodalConfig,
+    /// The evaluator (capgrasp-sim) configuration; its seed is replaced per object.
+    pub evaluator: EvalConfig,
+    /// Share of objects labelled with the physics stage after the analytic one; the
+    /// others are labelled analytically only (`stage` is recorded per object).
+    pub physics_fraction: f64,
+}
+
+impl Default for Recipe {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            train: Vec::new(),
+            held_out: Vec::new(),
+            grasps_per_object: 500,
+            antipodal_fraction: 0.8,
+            negative_radius: 0.02,
+            views_per_object: 20,
+            camera: CameraConfig::default(),
+            antipodal: AntipodalConfig::default(),
+            evaluator: EvalConfig::default(),
+            physics_fraction: 1.0,
+        }
+    }
+}
+
+/// The shared meshes folder relative to the project root, used by [`Recipe::default_recipe`].
+pub const SHARED_RANDOM_MESHES: &str = "../shared/data/objects/random";
+
+impl Recipe {
+    /// The documented default (docs/datasets.md): 100 procedural + 120 shared meshes for
+    /// training, 20 + 20 held out, 500 grasps and 20 views each.
+    pub fn default_recipe(shared_meshes: &Path) -> Self {
+        let dir = |skip, limit| ObjectSource::Directory {
+            path: shared_meshes.to_path_buf(),
+            scale: 0.015,
+            skip,
+            limit: Some(limit),
+            require_closed: true,
+        };
+        Self {
+            train: vec![ObjectSource::Procedural { count: 110 }, dir(0, 110)],
+            held_out: vec![ObjectSource::Procedural { count: 22 }, dir(780, 20)],
+            ..Self::default()
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), DatasetError> {
+        let bad = |m: String| Err(DatasetError::BadInput(m));
+        if self.train.is_empty() && self.held_out.is_empty() {
+            return bad("the recipe has no objects".into());
+        }
+        if self.grasps_per_object == 0 || self.grasps_per_object > 1_000_000 {
+            return bad(format!("grasps per object {} must be in 1..=1000000", self.grasps_per_object));
+        }
+        if self.views_per_object > 10_000 {
+            return bad(format!("views per object {} must be at most 10000", self.views_per_object));
+        }
+        if !(0.0..=1.0).contains(&self.antipodal_fraction) || !(0.0..=1.0).contains(&self.physics_fraction) {
+            return bad("antipodal_fraction and physics_fraction must be in [0, 1]".into());
+        }
+        if !(self.negative_radius >= 0.0 && self.negative_radius <= 0.2) {
+            return bad(format!("negative_radius {} must be in [0, 0.2] m", self.negative_radius));
+        }
+        self.camera.validate().map_err(DatasetError::BadInput)?;
+        self.evaluator.validate().map_err(|e| DatasetError::BadInput(format!("evaluator: {e}")))?;
+        Ok(())
+    }
+
+    /// The objects in order, with names, splits, seeds and label stages, and the
+    /// folder files left out (unreadable, or not closed when that is required).
+    pub fn expand(&self) -> Result<(Vec<ObjectEntry>, Vec<Excluded>), DatasetError> {
+        let mut out = Vec::new();
+        let mut excluded = Vec::new();
+        for (split, sources) in [(Split::Train, &self.train), (Split::HeldOut, &self.held_out)] {
+            let split_name = match split {
+                Split::Train => "train",
+                Split::HeldOut => "held_out",
+            };
+            let split_seed = seeds::stream(self.seed, split_name);
+            let mut procedural_index = 0usize;
+            let mut specs = Vec::new();
+            for src in sources {
+                match src {
+                    ObjectSource::Procedural { count } => {
+                        for _ in 0..*count {
+                            let seed = seeds::mix(split_seed ^ 0x9a0c, procedural_index as u64);
+                            specs.push(objects::procedural_spec(procedural_index, seed));
+                            procedural_index += 1;
+                        }
+                    }
+                    ObjectSource::Directory { path, scale, skip, limit, require_closed } => {
+                        let files = objects::mesh_files_in(path)?;
+                        if files.is_empty() {
+                            return Err(DatasetError::BadInput(format!("{} holds no OBJ, STL or PLY files", path.display())));
+                        }
+                        let take = limit.unwrap_or(usize::MAX);
+                        let mut taken = 0;
+                        for p in files.into_iter().skip(*skip) {
+                            if taken >= take {
+                                break;
+                            }
+                            let verdict = objects::load_mesh_file(&p, *scale).and_then(|m| {
+                                if *require_closed {
+                                    m.check_closed_oriented().map_err(|e| DatasetError::Mesh { what: p.display().to_string(), source: e })
+                                } else {
+                                    Ok(())
+                                }
+                            });
+                            match verdict {
+                                Ok(()) => {
+                                    specs.push(ObjectSpec::File { path: p, scale: *scale });
+                                    taken += 1;
+                                }
+                                Err(e) => excluded.push(Excluded { path: p, reason: e.to_string() }),
+                            }
+                        }
+                    }
+                    ObjectSource::File { path, scale } => specs.push(ObjectSpec::File { path: path.clone(), scale: *scale }),
+                }
+            }
+            for (i, spec) in specs.into_iter().enumerate() {
+                let seed = seeds::mix(split_seed, i as u64);
+                let physics = (seeds::mix(seed, 0xf00d) as f64) < self.physics_fraction * u64::MAX as f64;
+                let stage = match (self.evaluator.stage, physics) {
+                    (Stage::Analytic, _) | (_, false) => Stage::Analytic,
+                    (s, true) => s,
+                };
+                out.push(ObjectEntry {
+                    name: format!("{split_name}_{i:04}_{}", spec.label()),
+                    split,
+                    scale: spec.scale(),
+                    source: spec,
+                    seed,
+                    label_stage: stage,
+                });
+            }
+        }
+        Ok((out, excluded))
+    }
+}
+
+/// A folder file that [`Recipe::expand`] left out, and why.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Excluded {
+    pub path: PathBuf,
+    pub reason: String,
+}
