@@ -65,9 +65,9 @@ impl Config {
     }
 
     pub fn database_url(&self) -> String {
-        self.database_url.clone().unwrap_or_else(|| {
-            format!("sqlite://{}", self.data_dir.join("capgrasp.db").display())
-        })
+        self.database_url
+            .clone()
+            .unwrap_or_else(|| format!("sqlite://{}", self.data_dir.join("capgrasp.db").display()))
     }
 }
 
@@ -78,26 +78,45 @@ pub struct AppState {
     pub blobs: BlobStore,
     pub queue: Queue,
     pub config: Arc<Config>,
+    /// Flips to true when the server begins to stop; long-lived responses (SSE) end.
+    pub stopping: watch::Receiver<bool>,
+    stop: Arc<watch::Sender<bool>>,
+}
+
+impl AppState {
+    /// Begin stopping: the listener closes and event streams end.
+    pub fn stop(&self) {
+        let _ = self.stop.send(true);
+    }
 }
 
 /// Open the database and blob store (creating both on first start).
 pub async fn open_state(config: Config) -> anyhow::Result<AppState> {
-    std::fs::create_dir_all(&config.data_dir)
-        .with_context(|| format!("cannot create the data folder {}", config.data_dir.display()))?;
+    std::fs::create_dir_all(&config.data_dir).with_context(|| {
+        format!(
+            "cannot create the data folder {}",
+            config.data_dir.display()
+        )
+    })?;
     let db = capgrasp_store::connect(&config.database_url())
         .await
         .with_context(|| format!("cannot open the database {}", config.database_url()))?;
-    let blobs = BlobStore::open(config.data_dir.join("blobs")).context("cannot open the blob store")?;
+    let blobs =
+        BlobStore::open(config.data_dir.join("blobs")).context("cannot open the blob store")?;
+    // Every kind this build runs, reading objects' files from the same blob store.
     let queue = Queue::new(
         db.clone(),
-        capgrasp_jobs::standard_registry(),
+        capgrasp_jobs::kinds::product_registry(blobs.clone()),
         QueueConfig::default(),
     );
+    let (stop, stopping) = watch::channel(false);
     Ok(AppState {
         db,
         blobs,
         queue,
         config: Arc::new(config),
+        stopping,
+        stop: Arc::new(stop),
     })
 }
 
@@ -114,9 +133,8 @@ pub fn router(state: AppState) -> Router {
         .layer(DefaultBodyLimit::max(body_limit))
         .fallback(|| async { crate::error::ApiError::not_found("route") });
     let frontend: Router<AppState> = match &state.config.frontend_dir {
-        Some(dir) if dir.join("index.html").is_file() => Router::new().fallback_service(
-            ServeDir::new(dir).fallback(ServeFile::new(dir.join("index.html"))),
-        ),
+        Some(dir) if dir.join("index.html").is_file() => Router::new()
+            .fallback_service(ServeDir::new(dir).fallback(ServeFile::new(dir.join("index.html")))),
         _ => Router::new().fallback(|| async { (StatusCode::OK, Html(FALLBACK_PAGE)) }),
     };
     Router::new()
@@ -145,7 +163,6 @@ pub struct RunningServer {
     pub state: AppState,
     /// What first start printed (the admin password), if this was the first start.
     pub seed: Option<seed::SeedReport>,
-    stop: watch::Sender<bool>,
     http: tokio::task::JoinHandle<std::io::Result<()>>,
     workers: Option<WorkerPool>,
 }
@@ -153,7 +170,7 @@ pub struct RunningServer {
 impl RunningServer {
     /// Stop accepting connections, let in-flight requests finish, hand running jobs back.
     pub async fn shutdown(self) -> anyhow::Result<()> {
-        let _ = self.stop.send(true);
+        self.state.stop();
         let grace = self.state.config.shutdown_grace;
         match tokio::time::timeout(grace, self.http).await {
             Ok(joined) => joined.context("the HTTP task panicked")??,
@@ -177,7 +194,7 @@ pub async fn start(config: Config) -> anyhow::Result<RunningServer> {
         .await
         .with_context(|| format!("cannot listen on {bind}"))?;
     let addr = listener.local_addr()?;
-    let (stop, mut stopped) = watch::channel(false);
+    let mut stopped = state.stopping.clone();
     let app = router(state.clone());
     let http = tokio::spawn(async move {
         axum::serve(listener, app)
@@ -203,7 +220,6 @@ pub async fn start(config: Config) -> anyhow::Result<RunningServer> {
         addr,
         state,
         seed,
-        stop,
         http,
         workers,
     })

@@ -2,8 +2,8 @@
 //! (with a CSRF token on unsafe requests) for browsers, argon2 password hashes, and the
 //! per-project role check every handler runs.
 
-use argon2::password_hash::{PasswordHash, PasswordHasher, PasswordVerifier, SaltString};
 use argon2::Argon2;
+use argon2::password_hash::{PasswordHash, PasswordHasher, PasswordVerifier, SaltString};
 use axum::extract::FromRequestParts;
 use axum::http::request::Parts;
 use axum::http::{HeaderMap, Method, header};
@@ -66,9 +66,9 @@ impl Principal {
     /// Check a CSRF token sent in a form field (HTML form posts cannot set headers).
     pub fn check_form_csrf(&self, token: &str) -> ApiResult<()> {
         match &self.csrf_token {
-            Some(expected) if !constant_time_eq(expected, token) => {
-                Err(ApiError::forbidden("the form's CSRF token does not match the session"))
-            }
+            Some(expected) if !constant_time_eq(expected, token) => Err(ApiError::forbidden(
+                "the form's CSRF token does not match the session",
+            )),
             _ => Ok(()),
         }
     }
@@ -91,26 +91,23 @@ impl FromRequestParts<AppState> for Auth {
                 )
             })?,
         };
-        if is_unsafe(&parts.method) {
-            if let Some(expected) = &principal.csrf_token {
-                let sent = parts
-                    .headers
-                    .get(CSRF_HEADER)
-                    .and_then(|v| v.to_str().ok());
-                // A form post is checked by its handler through `check_form_csrf`.
-                let is_form = parts
-                    .headers
-                    .get(header::CONTENT_TYPE)
-                    .and_then(|v| v.to_str().ok())
-                    .is_some_and(|ct| ct.starts_with("application/x-www-form-urlencoded"));
-                match sent {
-                    Some(sent) if constant_time_eq(expected, sent) => {}
-                    None if is_form => {}
-                    _ => {
-                        return Err(ApiError::forbidden(
-                            "a request authenticated by cookie needs the session's CSRF token in the X-CSRF-Token header",
-                        ));
-                    }
+        if is_unsafe(&parts.method)
+            && let Some(expected) = &principal.csrf_token
+        {
+            let sent = parts.headers.get(CSRF_HEADER).and_then(|v| v.to_str().ok());
+            // A form post is checked by its handler through `check_form_csrf`.
+            let is_form = parts
+                .headers
+                .get(header::CONTENT_TYPE)
+                .and_then(|v| v.to_str().ok())
+                .is_some_and(|ct| ct.starts_with("application/x-www-form-urlencoded"));
+            match sent {
+                Some(sent) if constant_time_eq(expected, sent) => {}
+                None if is_form => {}
+                _ => {
+                    return Err(ApiError::forbidden(
+                        "a request authenticated by cookie needs the session's CSRF token in the X-CSRF-Token header",
+                    ));
                 }
             }
         }
@@ -123,7 +120,11 @@ fn is_unsafe(m: &Method) -> bool {
 }
 
 fn constant_time_eq(a: &str, b: &str) -> bool {
-    a.len() == b.len() && a.bytes().zip(b.bytes()).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+    a.len() == b.len()
+        && a.bytes()
+            .zip(b.bytes())
+            .fold(0u8, |acc, (x, y)| acc | (x ^ y))
+            == 0
 }
 
 /// Find the caller from the request's headers: a bearer token first, then the session
@@ -135,7 +136,9 @@ pub async fn resolve(state: &AppState, headers: &HeaderMap) -> ApiResult<Option<
             .strip_prefix("Bearer ")
             .or_else(|| value.strip_prefix("bearer "))
             .map(str::trim)
-            .ok_or_else(|| ApiError::unauthorized("the Authorization header must be `Bearer <token>`"))?;
+            .ok_or_else(|| {
+                ApiError::unauthorized("the Authorization header must be `Bearer <token>`")
+            })?;
         let user = users::user_for_token(&state.db, token)
             .await?
             .ok_or_else(|| ApiError::unauthorized("the API token is unknown or revoked"))?;
@@ -144,14 +147,14 @@ pub async fn resolve(state: &AppState, headers: &HeaderMap) -> ApiResult<Option<
             csrf_token: None,
         }));
     }
-    if let Some(secret) = cookie(headers, SESSION_COOKIE) {
-        if let Some(session) = users::find_session(&state.db, &secret).await? {
-            let user = users::get_user(&state.db, session.user_id).await?;
-            return Ok(Some(Principal {
-                user,
-                csrf_token: Some(session.csrf_token),
-            }));
-        }
+    if let Some(secret) = cookie(headers, SESSION_COOKIE)
+        && let Some(session) = users::find_session(&state.db, &secret).await?
+    {
+        let user = users::get_user(&state.db, session.user_id).await?;
+        return Ok(Some(Principal {
+            user,
+            csrf_token: Some(session.csrf_token),
+        }));
     }
     Ok(None)
 }
@@ -185,7 +188,11 @@ pub fn hash_password(password: &str) -> Result<String, ApiError> {
 
 pub fn verify_password(phc: &str, password: &str) -> bool {
     PasswordHash::new(phc)
-        .map(|h| Argon2::default().verify_password(password.as_bytes(), &h).is_ok())
+        .map(|h| {
+            Argon2::default()
+                .verify_password(password.as_bytes(), &h)
+                .is_ok()
+        })
         .unwrap_or(false)
 }
 
@@ -197,7 +204,11 @@ pub async fn hash_password_async(password: String) -> ApiResult<String> {
 }
 
 /// Check a password for `username`; None when the user does not exist or it is wrong.
-pub async fn check_login(state: &AppState, username: &str, password: &str) -> ApiResult<Option<User>> {
+pub async fn check_login(
+    state: &AppState,
+    username: &str,
+    password: &str,
+) -> ApiResult<Option<User>> {
     let creds = users::credentials(&state.db, username).await?;
     let Some(creds) = creds else {
         return Ok(None);
@@ -216,7 +227,11 @@ pub async fn check_login(state: &AppState, username: &str, password: &str) -> Ap
 }
 
 /// Create an API token for `user_id`; returns the secret, shown once.
-pub async fn issue_token(db: &capgrasp_store::Db, user_id: i64, name: &str) -> ApiResult<(String, users::ApiToken)> {
+pub async fn issue_token(
+    db: &capgrasp_store::Db,
+    user_id: i64,
+    name: &str,
+) -> ApiResult<(String, users::ApiToken)> {
     let secret = format!("cg_{}", random_secret());
     let token = users::create_token(db, user_id, name, &secret).await?;
     Ok((secret, token))

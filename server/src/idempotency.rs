@@ -51,13 +51,16 @@ pub async fn layer(State(state): State<AppState>, req: Request, next: Next) -> R
         .headers
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
-        .and_then(|ct| ct.split(';').find_map(|p| p.trim().strip_prefix("boundary=")))
+        .and_then(|ct| {
+            ct.split(';')
+                .find_map(|p| p.trim().strip_prefix("boundary="))
+        })
         .map(|b| b.trim_matches('"').to_string());
     let fingerprint = body_fingerprint(&bytes, boundary.as_deref());
-    let path = parts
-        .uri
-        .path_and_query()
-        .map_or_else(|| parts.uri.path().to_string(), |pq| pq.as_str().to_string());
+    let path = parts.uri.path_and_query().map_or_else(
+        || parts.uri.path().to_string(),
+        |pq| pq.as_str().to_string(),
+    );
     let user_id = principal.user.id;
     let claim = idempotency::claim(&state.db, user_id, &key, "POST", &path, &fingerprint).await;
     match claim {
@@ -89,7 +92,9 @@ pub async fn layer(State(state): State<AppState>, req: Request, next: Next) -> R
         }
         Ok(Claim::Fresh) => {
             parts.extensions.insert(principal);
-            let res = next.run(Request::from_parts(parts, Body::from(bytes))).await;
+            let res = next
+                .run(Request::from_parts(parts, Body::from(bytes)))
+                .await;
             remember(&state, user_id, &key, res).await
         }
     }
@@ -117,8 +122,15 @@ async fn remember(state: &AppState, user_id: i64, key: &str, res: Response) -> R
         .headers
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok());
-    if let Err(e) =
-        idempotency::complete(&state.db, user_id, key, status.as_u16(), content_type, &bytes).await
+    if let Err(e) = idempotency::complete(
+        &state.db,
+        user_id,
+        key,
+        status.as_u16(),
+        content_type,
+        &bytes,
+    )
+    .await
     {
         tracing::warn!(error = %e, "could not store an idempotent response");
     }
@@ -159,6 +171,9 @@ mod tests {
         let c = body_fingerprint(b"--BBBB\r\ny\r\n--BBBB--", Some("BBBB"));
         assert_eq!(a, b);
         assert_ne!(b, c);
-        assert_ne!(body_fingerprint(b"{}", None), body_fingerprint(b"{ }", None));
+        assert_ne!(
+            body_fingerprint(b"{}", None),
+            body_fingerprint(b"{ }", None)
+        );
     }
 }

@@ -28,12 +28,11 @@ pub async fn first_start(state: &AppState) -> anyhow::Result<Option<SeedReport>>
     } else {
         None
     };
-    if let Some(token) = &state.config.admin_token {
-        if users::user_for_token(&state.db, token).await?.is_none() {
-            if let Some(admin) = users::find_user(&state.db, ADMIN_USERNAME).await? {
-                users::create_token(&state.db, admin.id, "CAPGRASP_ADMIN_TOKEN", token).await?;
-            }
-        }
+    if let Some(token) = &state.config.admin_token
+        && users::user_for_token(&state.db, token).await?.is_none()
+        && let Some(admin) = users::find_user(&state.db, ADMIN_USERNAME).await?
+    {
+        users::create_token(&state.db, admin.id, "CAPGRASP_ADMIN_TOKEN", token).await?;
     }
     Ok(report)
 }

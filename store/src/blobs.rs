@@ -110,7 +110,10 @@ impl BlobWriter {
         drop(file);
         let sha256 = hex::encode(std::mem::take(&mut self.hasher).finalize());
         let path = store.path_of(&sha256);
-        let dir = path.parent().expect("blob paths have a parent").to_path_buf();
+        let dir = path
+            .parent()
+            .expect("blob paths have a parent")
+            .to_path_buf();
         tokio::fs::create_dir_all(&dir).await?;
         if tokio::fs::try_exists(&path).await? {
             // Same content stored before: keep the existing file.

@@ -56,7 +56,11 @@ impl FromRow<'_, SqliteRow> for Constraint {
             project_id: r.try_get("project_id")?,
             object_id: r.try_get("object_id")?,
             name: r.try_get("name")?,
-            axis: [r.try_get("axis_x")?, r.try_get("axis_y")?, r.try_get("axis_z")?],
+            axis: [
+                r.try_get("axis_x")?,
+                r.try_get("axis_y")?,
+                r.try_get("axis_z")?,
+            ],
             half_angle_deg: r.try_get("half_angle_deg")?,
             frame: r.try_get("frame")?,
             created_by: r.try_get("created_by")?,

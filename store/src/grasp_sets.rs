@@ -98,8 +98,7 @@ impl FromRow<'_, SqliteRow> for GraspRecord {
     }
 }
 
-const GRASP_COLUMNS: &str =
-    "id, grasp_set_id, idx, qw, qx, qy, qz, px, py, pz, score, in_cone, cone_angle_deg, sim_outcome";
+const GRASP_COLUMNS: &str = "id, grasp_set_id, idx, qw, qx, qy, qz, px, py, pz, score, in_cone, cone_angle_deg, sim_outcome";
 
 /// A grasp to store. `in_cone` / `cone_angle_deg` left as None are computed from the
 /// set's constraint when it has one.
@@ -182,10 +181,12 @@ async fn cone_of(conn: &mut SqliteConnection, constraint_id: i64) -> Result<Cone
 }
 
 fn checked_pose(g: &NewGrasp, i: usize) -> Result<Grasp, StoreError> {
-    let pose = Grasp::from_wxyz(g.q, g.p)
-        .map_err(|e| StoreError::Invalid(format!("grasp {i}: {e}")))?;
+    let pose =
+        Grasp::from_wxyz(g.q, g.p).map_err(|e| StoreError::Invalid(format!("grasp {i}: {e}")))?;
     if g.score.is_some_and(|s| !s.is_finite()) {
-        return Err(StoreError::Invalid(format!("grasp {i} has a non-finite score")));
+        return Err(StoreError::Invalid(format!(
+            "grasp {i} has a non-finite score"
+        )));
     }
     Ok(pose)
 }
@@ -241,14 +242,12 @@ pub async fn append_grasps(
         .await?;
         ids.push(id);
     }
-    sqlx::query(
-        "UPDATE grasp_sets SET grasp_count = grasp_count + ?, updated_at = ? WHERE id = ?",
-    )
-    .bind(grasps.len() as i64)
-    .bind(crate::now())
-    .bind(grasp_set_id)
-    .execute(&mut *conn)
-    .await?;
+    sqlx::query("UPDATE grasp_sets SET grasp_count = grasp_count + ?, updated_at = ? WHERE id = ?")
+        .bind(grasps.len() as i64)
+        .bind(crate::now())
+        .bind(grasp_set_id)
+        .execute(&mut *conn)
+        .await?;
     Ok(ids)
 }
 
@@ -264,7 +263,10 @@ pub async fn insert_grasp_set(
         .fetch_optional(&mut *conn)
         .await?;
     if known.is_none() {
-        return Err(StoreError::Invalid(format!("unknown method {:?}", new.method)));
+        return Err(StoreError::Invalid(format!(
+            "unknown method {:?}",
+            new.method
+        )));
     }
     let id: i64 = sqlx::query_scalar(
         "INSERT INTO grasp_sets (project_id, object_id, constraint_id, name, method, params,

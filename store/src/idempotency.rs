@@ -43,7 +43,14 @@ pub async fn claim(
     if inserted.rows_affected() == 1 {
         return Ok(Claim::Fresh);
     }
-    type Row = (String, String, String, Option<i64>, Option<String>, Option<Vec<u8>>);
+    type Row = (
+        String,
+        String,
+        String,
+        Option<i64>,
+        Option<String>,
+        Option<Vec<u8>>,
+    );
     let row: Option<Row> = sqlx::query_as(
         "SELECT method, path, body_sha256, status, content_type, body
          FROM idempotency_keys WHERE user_id = ? AND key = ?",

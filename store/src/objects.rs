@@ -29,6 +29,8 @@ pub struct Object {
     /// Points in the original file (vertices for a mesh).
     pub point_count: i64,
     pub triangle_count: i64,
+    /// The original is a triangle mesh (not only points).
+    pub has_mesh: bool,
     /// In metres (after `scale`).
     pub bbox: BoundingBox,
     pub created_by: Option<i64>,
@@ -49,6 +51,7 @@ impl FromRow<'_, SqliteRow> for Object {
             scale: r.try_get("scale")?,
             point_count: r.try_get("point_count")?,
             triangle_count: r.try_get("triangle_count")?,
+            has_mesh: r.try_get::<i64, _>("triangle_count")? > 0,
             bbox: BoundingBox {
                 min: [
                     r.try_get("bbox_min_x")?,

@@ -55,8 +55,12 @@ pub fn run(args: Args) -> Result<Report, CliError> {
     config.frontend_dir = Some(args.frontend);
     config.secure_cookies = args.secure_cookies || !args.bind.ip().is_loopback();
     config.seed_demo = !args.no_demo;
-    config.admin_password = std::env::var("CAPGRASP_ADMIN_PASSWORD").ok().filter(|s| !s.is_empty());
-    config.admin_token = std::env::var("CAPGRASP_ADMIN_TOKEN").ok().filter(|s| !s.is_empty());
+    config.admin_password = std::env::var("CAPGRASP_ADMIN_PASSWORD")
+        .ok()
+        .filter(|s| !s.is_empty());
+    config.admin_token = std::env::var("CAPGRASP_ADMIN_TOKEN")
+        .ok()
+        .filter(|s| !s.is_empty());
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()

@@ -38,7 +38,7 @@ pub fn run(args: Args) -> Result<Report, CliError> {
     let url = args
         .database
         .unwrap_or_else(|| format!("sqlite://{}", args.data_dir.join("capgrasp.db").display()));
-    if args.data_dir.as_os_str().len() > 0 {
+    if !args.data_dir.as_os_str().is_empty() {
         std::fs::create_dir_all(&args.data_dir).map_err(|e| CliError::Failed(e.into()))?;
     }
     let runtime = tokio::runtime::Builder::new_current_thread()

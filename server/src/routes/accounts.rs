@@ -45,7 +45,11 @@ pub async fn login(
         .format("%Y-%m-%dT%H:%M:%S%.3fZ")
         .to_string();
     users::create_session(&state.db, user.id, &secret, &csrf, &expires).await?;
-    let secure = if state.config.secure_cookies { "; Secure" } else { "" };
+    let secure = if state.config.secure_cookies {
+        "; Secure"
+    } else {
+        ""
+    };
     let max_age = SESSION_DAYS * 86_400;
     let mut res = Json(SessionInfo {
         user,
@@ -125,7 +129,9 @@ pub async fn create_user(
     }
     let hash = match req.password {
         Some(p) if p.len() < 8 => {
-            return Err(ApiError::unprocessable("a password needs at least 8 characters"));
+            return Err(ApiError::unprocessable(
+                "a password needs at least 8 characters",
+            ));
         }
         Some(p) => Some(auth::hash_password_async(p).await?),
         None => None,

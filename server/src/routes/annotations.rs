@@ -18,7 +18,10 @@ use crate::extract::{ApiJson, ApiPath, ApiQuery};
 pub fn router() -> Router<AppState> {
     Router::new()
         .route("/annotations", get(list).post(create))
-        .route("/annotations/{id}", get(get_one).patch(update).delete(delete))
+        .route(
+            "/annotations/{id}",
+            get(get_one).patch(update).delete(delete),
+        )
         .route("/grasps/{id}/annotations", post(create_on_grasp))
 }
 
@@ -47,7 +50,8 @@ async fn annotate(
     comment: &str,
 ) -> ApiResult<(StatusCode, Json<Annotation>)> {
     let (project_id, _) = grasp_sets::project_of_grasp(&state.db, grasp_id).await?;
-    who.require(state, project_id, Role::Annotator, "grasp").await?;
+    who.require(state, project_id, Role::Annotator, "grasp")
+        .await?;
     if comment.len() > 10_000 {
         return Err(ApiError::unprocessable("a comment has at most 10000 bytes"));
     }
@@ -97,17 +101,28 @@ pub async fn list(
     Auth(who): Auth,
     ApiQuery(q): ApiQuery<ListParams>,
 ) -> ApiResult<Json<Page<Annotation>>> {
-    let page = PageParams { cursor: q.cursor, limit: q.limit }.request()?;
+    let page = PageParams {
+        cursor: q.cursor,
+        limit: q.limit,
+    }
+    .request()?;
     let filter = AnnotationFilter {
         project_id: q.project_id,
         grasp_set_id: q.grasp_set_id,
         grasp_id: q.grasp_id,
         author_id: q.author_id,
     };
-    Ok(Json(annotations::list(&state.db, who.scope(), &filter, &page).await?))
+    Ok(Json(
+        annotations::list(&state.db, who.scope(), &filter, &page).await?,
+    ))
 }
 
-async fn visible(state: &AppState, who: &Principal, id: i64, min: Role) -> ApiResult<(Annotation, Role)> {
+async fn visible(
+    state: &AppState,
+    who: &Principal,
+    id: i64,
+    min: Role,
+) -> ApiResult<(Annotation, Role)> {
     let a = annotations::get(&state.db, id).await?;
     let role = who.require(state, a.project_id, min, "annotation").await?;
     Ok((a, role))
@@ -118,7 +133,9 @@ fn check_owner(who: &Principal, a: &Annotation, role: Role) -> ApiResult<()> {
     if a.author_id == Some(who.user.id) || role == Role::Admin {
         Ok(())
     } else {
-        Err(ApiError::forbidden("only its author or a project admin changes an annotation"))
+        Err(ApiError::forbidden(
+            "only its author or a project admin changes an annotation",
+        ))
     }
 }
 
@@ -150,7 +167,14 @@ pub async fn update(
     let (a, role) = visible(&state, &who, id, Role::Annotator).await?;
     check_owner(&who, &a, role)?;
     Ok(Json(
-        annotations::update(&state.db, id, req.label, req.comment.as_deref(), who.user.id).await?,
+        annotations::update(
+            &state.db,
+            id,
+            req.label,
+            req.comment.as_deref(),
+            who.user.id,
+        )
+        .await?,
     ))
 }
 

@@ -18,7 +18,10 @@ use crate::extract::{ApiJson, ApiPath, ApiQuery};
 pub fn router() -> Router<AppState> {
     Router::new()
         .route("/constraints", get(list).post(create))
-        .route("/constraints/{id}", get(get_one).patch(update).delete(delete))
+        .route(
+            "/constraints/{id}",
+            get(get_one).patch(update).delete(delete),
+        )
 }
 
 #[derive(Debug, Deserialize, utoipa::ToSchema)]
@@ -48,16 +51,20 @@ pub async fn create(
     let project_id = match (req.object_id, req.project_id) {
         (Some(object_id), p) => {
             let object = objects::get_object(&state.db, object_id).await?;
-            who.require(&state, object.project_id, Role::Viewer, "object").await?;
+            who.require(&state, object.project_id, Role::Viewer, "object")
+                .await?;
             if p.is_some_and(|p| p != object.project_id) {
-                return Err(ApiError::unprocessable("project_id is not the object's project"));
+                return Err(ApiError::unprocessable(
+                    "project_id is not the object's project",
+                ));
             }
             object.project_id
         }
         (None, Some(p)) => p,
         (None, None) => return Err(ApiError::unprocessable("give object_id or project_id")),
     };
-    who.require(&state, project_id, Role::Annotator, "project").await?;
+    who.require(&state, project_id, Role::Annotator, "project")
+        .await?;
     let name = if req.name.trim().is_empty() {
         format!("cone {:.0} deg", req.half_angle_deg)
     } else {
@@ -95,7 +102,11 @@ pub async fn list(
     Auth(who): Auth,
     ApiQuery(q): ApiQuery<ListParams>,
 ) -> ApiResult<Json<Page<Constraint>>> {
-    let page = PageParams { cursor: q.cursor, limit: q.limit }.request()?;
+    let page = PageParams {
+        cursor: q.cursor,
+        limit: q.limit,
+    }
+    .request()?;
     Ok(Json(
         constraints::list(&state.db, who.scope(), q.project_id, q.object_id, &page).await?,
     ))
@@ -141,7 +152,9 @@ pub async fn update(
         half_angle_deg: req.half_angle_deg,
         frame: req.frame,
     };
-    Ok(Json(constraints::update(&state.db, id, &change, who.user.id).await?))
+    Ok(Json(
+        constraints::update(&state.db, id, &change, who.user.id).await?,
+    ))
 }
 
 /// Delete a constraint; grasp sets sampled with it keep their grasps.

@@ -71,7 +71,8 @@ pub async fn create(
     ApiJson(req): ApiJson<CreateGraspSet>,
 ) -> ApiResult<(StatusCode, Json<GraspSetDetail>)> {
     let object = objects::get_object(&state.db, req.object_id).await?;
-    who.require(&state, object.project_id, Role::Annotator, "object").await?;
+    who.require(&state, object.project_id, Role::Annotator, "object")
+        .await?;
     if let Some(cid) = req.constraint_id {
         let c = constraints::get(&state.db, cid).await?;
         if c.project_id != object.project_id {
@@ -126,7 +127,11 @@ pub async fn list(
     Auth(who): Auth,
     ApiQuery(q): ApiQuery<ListParams>,
 ) -> ApiResult<Json<Page<GraspSet>>> {
-    let page = PageParams { cursor: q.cursor, limit: q.limit }.request()?;
+    let page = PageParams {
+        cursor: q.cursor,
+        limit: q.limit,
+    }
+    .request()?;
     let filter = GraspSetFilter {
         project_id: q.project_id,
         object_id: q.object_id,
@@ -223,7 +228,9 @@ pub async fn update(
         name: req.name.map(|n| n.trim().to_string()),
         params: req.params,
     };
-    Ok(Json(grasp_sets::update_grasp_set(&state.db, id, &change, who.user.id).await?))
+    Ok(Json(
+        grasp_sets::update_grasp_set(&state.db, id, &change, who.user.id).await?,
+    ))
 }
 
 #[utoipa::path(get, path = "/api/v1/grasp-sets/{id}/grasps", tag = "grasp-sets", params(("id" = i64, Path)),
@@ -283,11 +290,19 @@ pub async fn export(
     let (body, content_type, ext) = match q.format.as_deref().unwrap_or("json") {
         "json" => {
             let d = detail(&state, set).await?;
-            (serde_json::to_vec_pretty(&d).map_err(ApiError::internal)?, "application/json", "json")
+            (
+                serde_json::to_vec_pretty(&d).map_err(ApiError::internal)?,
+                "application/json",
+                "json",
+            )
         }
         "csv" => {
             let grasps = grasp_sets::grasps_of(&state.db, id).await?;
-            (grasps_csv(&set, &grasps).into_bytes(), "text/csv; charset=utf-8", "csv")
+            (
+                grasps_csv(&set, &grasps).into_bytes(),
+                "text/csv; charset=utf-8",
+                "csv",
+            )
         }
         other => {
             return Err(ApiError::bad_request(format!(
@@ -298,8 +313,7 @@ pub async fn export(
     let mut res = body.into_response();
     let h = res.headers_mut();
     h.insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
-    if let Ok(v) =
-        HeaderValue::from_str(&format!("attachment; filename=\"grasp-set-{id}.{ext}\""))
+    if let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"grasp-set-{id}.{ext}\""))
     {
         h.insert(header::CONTENT_DISPOSITION, v);
     }
@@ -341,7 +355,12 @@ pub fn grasps_csv(set: &GraspSet, grasps: &[GraspRecord]) -> String {
     out
 }
 
-async fn visible_grasp(state: &AppState, who: &Principal, id: i64, min: Role) -> ApiResult<GraspRecord> {
+async fn visible_grasp(
+    state: &AppState,
+    who: &Principal,
+    id: i64,
+    min: Role,
+) -> ApiResult<GraspRecord> {
     let (project_id, _) = grasp_sets::project_of_grasp(&state.db, id).await?;
     who.require(state, project_id, min, "grasp").await?;
     Ok(grasp_sets::get_grasp(&state.db, id).await?)
@@ -397,6 +416,8 @@ pub async fn update_grasp(
         },
     )
     .await?;
-    tx.commit().await.map_err(capgrasp_store::StoreError::from)?;
+    tx.commit()
+        .await
+        .map_err(capgrasp_store::StoreError::from)?;
     Ok(Json(grasp_sets::get_grasp(&state.db, id).await?))
 }

@@ -23,7 +23,11 @@ pub async fn health(State(state): State<AppState>) -> (StatusCode, Json<Health>)
         .fetch_one(&state.db)
         .await
         .is_ok();
-    let status = if database { StatusCode::OK } else { StatusCode::SERVICE_UNAVAILABLE };
+    let status = if database {
+        StatusCode::OK
+    } else {
+        StatusCode::SERVICE_UNAVAILABLE
+    };
     (
         status,
         Json(Health {

@@ -43,12 +43,14 @@ async fn project_of_payload(
     let id_field = |name: &str| payload.get(name).and_then(serde_json::Value::as_i64);
     if let Some(object_id) = id_field("object_id") {
         let object = objects::get_object(&state.db, object_id).await?;
-        who.require(state, object.project_id, Role::Viewer, "object").await?;
+        who.require(state, object.project_id, Role::Viewer, "object")
+            .await?;
         return Ok(object.project_id);
     }
     if let Some(set_id) = id_field("grasp_set_id") {
         let set = grasp_sets::get_grasp_set(&state.db, set_id).await?;
-        who.require(state, set.project_id, Role::Viewer, "grasp set").await?;
+        who.require(state, set.project_id, Role::Viewer, "grasp set")
+            .await?;
         return Ok(set.project_id);
     }
     super::default_project(state, who, Role::Annotator).await
@@ -69,7 +71,11 @@ pub async fn enqueue(
     let mut payload = body;
     let kind = match payload.remove("kind") {
         Some(serde_json::Value::String(k)) => k,
-        _ => return Err(ApiError::unprocessable("the body needs a string field `kind`")),
+        _ => {
+            return Err(ApiError::unprocessable(
+                "the body needs a string field `kind`",
+            ));
+        }
     };
     let priority = match payload.remove("priority") {
         None => 0,
@@ -90,7 +96,8 @@ pub async fn enqueue(
         Some(p) => p,
         None => project_of_payload(&state, &who, &payload).await?,
     };
-    who.require(&state, project_id, Role::Annotator, "project").await?;
+    who.require(&state, project_id, Role::Annotator, "project")
+        .await?;
     let job = NewJob::new(kind, payload)
         .priority(priority)
         .created_by(who.user.id.to_string())
@@ -101,7 +108,11 @@ pub async fn enqueue(
 
 async fn visible(state: &AppState, who: &Principal, id: JobId, min: Role) -> ApiResult<JobRecord> {
     let job = state.queue.get(id).await?;
-    match job.project_id.as_deref().and_then(|p| p.parse::<i64>().ok()) {
+    match job
+        .project_id
+        .as_deref()
+        .and_then(|p| p.parse::<i64>().ok())
+    {
         Some(project_id) => {
             who.require(state, project_id, min, "job").await?;
         }
@@ -118,8 +129,7 @@ async fn visible(state: &AppState, who: &Principal, id: JobId, min: Role) -> Api
 }
 
 fn parse_job_id(s: &str) -> ApiResult<JobId> {
-    s.parse::<JobId>()
-        .map_err(|_| ApiError::not_found("job"))
+    s.parse::<JobId>().map_err(|_| ApiError::not_found("job"))
 }
 
 #[utoipa::path(get, path = "/api/v1/jobs/{id}", tag = "jobs", params(("id" = String, Path)),
@@ -129,7 +139,9 @@ pub async fn get_one(
     Auth(who): Auth,
     ApiPath(id): ApiPath<String>,
 ) -> ApiResult<Json<JobRecord>> {
-    Ok(Json(visible(&state, &who, parse_job_id(&id)?, Role::Viewer).await?))
+    Ok(Json(
+        visible(&state, &who, parse_job_id(&id)?, Role::Viewer).await?,
+    ))
 }
 
 /// Ask a job to stop (a queued one is cancelled at once).
@@ -248,6 +260,7 @@ pub async fn events(
         last,
         backlog,
         rx,
+        stopping: state.stopping.clone(),
         done: finished,
     };
     Ok(Sse::new(futures::stream::unfold(feed, Feed::next)).keep_alive(KeepAlive::default()))
@@ -280,6 +293,8 @@ struct Feed {
     last: Option<i64>,
     backlog: VecDeque<JobEvent>,
     rx: broadcast::Receiver<JobEvent>,
+    /// Server shutdown ends the stream (the client resumes with Last-Event-ID).
+    stopping: tokio::sync::watch::Receiver<bool>,
     done: bool,
 }
 
@@ -301,7 +316,11 @@ impl Feed {
                     .data(ev.data.to_string());
                 return Some((Ok(event), self));
             }
-            match self.rx.recv().await {
+            let received = tokio::select! {
+                r = self.rx.recv() => r,
+                _ = self.stopping.wait_for(|s| *s) => return None,
+            };
+            match received {
                 Ok(ev) if ev.job_id == self.job_id => self.backlog.push_back(ev),
                 Ok(_) => {}
                 Err(broadcast::error::RecvError::Lagged(_)) => {

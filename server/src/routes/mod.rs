@@ -27,9 +27,18 @@ pub fn api_router() -> Router<AppState> {
         .route("/auth/logout", post(accounts::logout))
         .route("/auth/me", get(accounts::me))
         .route("/users", post(accounts::create_user))
-        .route("/tokens", post(accounts::create_token).get(accounts::list_tokens))
-        .route("/tokens/{id}", axum::routing::delete(accounts::revoke_token))
-        .route("/projects", get(accounts::list_projects).post(accounts::create_project))
+        .route(
+            "/tokens",
+            post(accounts::create_token).get(accounts::list_tokens),
+        )
+        .route(
+            "/tokens/{id}",
+            axum::routing::delete(accounts::revoke_token),
+        )
+        .route(
+            "/projects",
+            get(accounts::list_projects).post(accounts::create_project),
+        )
         .route("/projects/{id}", get(accounts::get_project))
         .route(
             "/projects/{id}/members",
@@ -57,13 +66,14 @@ pub struct PageParams {
 
 impl PageParams {
     pub fn request(&self) -> ApiResult<PageRequest> {
-        PageRequest::new(self.cursor.as_deref(), self.limit)
-            .map_err(|e| ApiError::new(
+        PageRequest::new(self.cursor.as_deref(), self.limit).map_err(|e| {
+            ApiError::new(
                 axum::http::StatusCode::BAD_REQUEST,
                 "invalid-query",
                 "Invalid query parameters",
                 e.to_string(),
-            ))
+            )
+        })
     }
 }
 

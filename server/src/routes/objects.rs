@@ -4,8 +4,8 @@
 use axum::Json;
 use axum::Router;
 use axum::body::Body;
-use axum::extract::{Multipart, State};
 use axum::extract::multipart::MultipartError;
+use axum::extract::{Multipart, State};
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
@@ -73,13 +73,19 @@ pub async fn upload(
     let mut name = None;
     let mut scale = None;
     let mut project = None;
-    while let Some(mut field) = form.next_field().await.map_err(|e| multipart_error(e, limit))? {
+    while let Some(mut field) = form
+        .next_field()
+        .await
+        .map_err(|e| multipart_error(e, limit))?
+    {
         let field_name = field.name().unwrap_or_default().to_string();
         match field_name.as_str() {
             "file" => {
                 let file_name = field.file_name().unwrap_or("upload").to_string();
                 let mut w = state.blobs.writer().await.map_err(ApiError::internal)?;
-                while let Some(chunk) = field.chunk().await.map_err(|e| multipart_error(e, limit))? {
+                while let Some(chunk) =
+                    field.chunk().await.map_err(|e| multipart_error(e, limit))?
+                {
                     if w.size() + chunk.len() as u64 > limit {
                         return Err(ApiError::too_large(limit));
                     }
@@ -114,7 +120,8 @@ pub async fn upload(
         Some(p) => super::project_by_ref(&state, p).await?,
         None => super::default_project(&state, &who, Role::Annotator).await?,
     };
-    who.require(&state, project_id, Role::Annotator, "project").await?;
+    who.require(&state, project_id, Role::Annotator, "project")
+        .await?;
     let name = name
         .map(|n| n.trim().to_string())
         .filter(|n| !n.is_empty())
@@ -235,11 +242,18 @@ pub async fn list(
         name_contains: q.q,
         include_deleted: q.include_deleted,
     };
-    Ok(Json(objects::list_objects(&state.db, who.scope(), &filter, &page).await?))
+    Ok(Json(
+        objects::list_objects(&state.db, who.scope(), &filter, &page).await?,
+    ))
 }
 
 /// An object the caller may see (deleted ones included: their grasps stay reviewable).
-async fn visible(state: &AppState, who: &crate::auth::Principal, id: i64, min: Role) -> ApiResult<Object> {
+async fn visible(
+    state: &AppState,
+    who: &crate::auth::Principal,
+    id: i64,
+    min: Role,
+) -> ApiResult<Object> {
     let object = objects::get_object(&state.db, id).await?;
     who.require(state, object.project_id, min, "object").await?;
     Ok(object)
@@ -270,17 +284,32 @@ pub async fn original(
     let stream = tokio_util::io::ReaderStream::new(file);
     let mut res = Body::from_stream(stream).into_response();
     let h = res.headers_mut();
-    h.insert(header::CONTENT_TYPE, HeaderValue::from_static("application/octet-stream"));
-    h.insert(header::CONTENT_LENGTH, HeaderValue::from(object.size_bytes as u64));
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/octet-stream"),
+    );
+    h.insert(
+        header::CONTENT_LENGTH,
+        HeaderValue::from(object.size_bytes as u64),
+    );
     let safe: String = object
         .name
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '_') { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '_') {
+                c
+            } else {
+                '_'
+            }
+        })
         .collect();
     if let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"{safe}\"")) {
         h.insert(header::CONTENT_DISPOSITION, v);
     }
-    h.insert(header::ETAG, HeaderValue::from_str(&format!("\"{}\"", object.sha256)).map_err(ApiError::internal)?);
+    h.insert(
+        header::ETAG,
+        HeaderValue::from_str(&format!("\"{}\"", object.sha256)).map_err(ApiError::internal)?,
+    );
     Ok(res)
 }
 
@@ -298,7 +327,10 @@ pub async fn cloud(
     let count = bytes.len() / 12;
     let mut res = bytes.into_response();
     let h = res.headers_mut();
-    h.insert(header::CONTENT_TYPE, HeaderValue::from_static("application/octet-stream"));
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/octet-stream"),
+    );
     h.insert("x-point-count", HeaderValue::from(count as u64));
     Ok(res)
 }
@@ -323,7 +355,9 @@ pub async fn update(
     if name.is_empty() {
         return Err(ApiError::unprocessable("name must not be empty"));
     }
-    Ok(Json(objects::rename_object(&state.db, id, name, who.user.id).await?))
+    Ok(Json(
+        objects::rename_object(&state.db, id, name, who.user.id).await?,
+    ))
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]

@@ -42,8 +42,17 @@ pub async fn create(
     ApiJson(req): ApiJson<CreateReview>,
 ) -> ApiResult<(StatusCode, Json<Review>)> {
     let set = grasp_sets::get_grasp_set(&state.db, req.grasp_set_id).await?;
-    who.require(&state, set.project_id, Role::Reviewer, "grasp set").await?;
-    let r = reviews::create(&state.db, set.id, req.state, req.verdict, &req.comment, who.user.id).await?;
+    who.require(&state, set.project_id, Role::Reviewer, "grasp set")
+        .await?;
+    let r = reviews::create(
+        &state.db,
+        set.id,
+        req.state,
+        req.verdict,
+        &req.comment,
+        who.user.id,
+    )
+    .await?;
     Ok((StatusCode::CREATED, Json(r)))
 }
 
@@ -63,7 +72,11 @@ pub async fn list(
     Auth(who): Auth,
     ApiQuery(q): ApiQuery<ListParams>,
 ) -> ApiResult<Json<Page<Review>>> {
-    let page = PageParams { cursor: q.cursor, limit: q.limit }.request()?;
+    let page = PageParams {
+        cursor: q.cursor,
+        limit: q.limit,
+    }
+    .request()?;
     Ok(Json(
         reviews::list(&state.db, who.scope(), q.project_id, q.grasp_set_id, &page).await?,
     ))
@@ -105,5 +118,7 @@ pub async fn update(
     if r.reviewer_id != Some(who.user.id) {
         return Err(ApiError::forbidden("only the reviewer edits a review"));
     }
-    Ok(Json(reviews::update(&state.db, id, req.verdict, req.comment.as_deref()).await?))
+    Ok(Json(
+        reviews::update(&state.db, id, req.verdict, req.comment.as_deref()).await?,
+    ))
 }

@@ -71,11 +71,17 @@ impl TestServer {
     }
 
     pub fn post(&self, token: &str, path: &str, body: &Value) -> reqwest::RequestBuilder {
-        self.client.post(self.url(path)).bearer_auth(token).json(body)
+        self.client
+            .post(self.url(path))
+            .bearer_auth(token)
+            .json(body)
     }
 
     pub fn patch(&self, token: &str, path: &str, body: &Value) -> reqwest::RequestBuilder {
-        self.client.patch(self.url(path)).bearer_auth(token).json(body)
+        self.client
+            .patch(self.url(path))
+            .bearer_auth(token)
+            .json(body)
     }
 
     pub fn delete(&self, token: &str, path: &str) -> reqwest::RequestBuilder {
@@ -98,11 +104,20 @@ impl TestServer {
     /// A new user with `role` in `project` (when given); returns their API token.
     pub async fn user(&self, name: &str, project: Option<(i64, &str)>) -> String {
         let r = self
-            .post(ADMIN_TOKEN, "/users", &json!({"username": name, "password": "password-of-user"}))
+            .post(
+                ADMIN_TOKEN,
+                "/users",
+                &json!({"username": name, "password": "password-of-user"}),
+            )
             .send()
             .await
             .unwrap();
-        assert_eq!(r.status(), StatusCode::CREATED, "{}", r.text().await.unwrap());
+        assert_eq!(
+            r.status(),
+            StatusCode::CREATED,
+            "{}",
+            r.text().await.unwrap()
+        );
         if let Some((project, role)) = project {
             let r = self
                 .post(
@@ -116,7 +131,11 @@ impl TestServer {
             assert_eq!(r.status(), StatusCode::OK, "{}", r.text().await.unwrap());
         }
         let r = self
-            .post(ADMIN_TOKEN, "/tokens", &json!({"name": "test", "username": name}))
+            .post(
+                ADMIN_TOKEN,
+                "/tokens",
+                &json!({"name": "test", "username": name}),
+            )
             .send()
             .await
             .unwrap();
@@ -179,7 +198,12 @@ pub async fn problem(r: Response, status: StatusCode) -> Value {
     assert_eq!(ct, "application/problem+json", "body: {text}");
     let v: Value = serde_json::from_str(&text).unwrap();
     assert_eq!(v["status"], status.as_u16());
-    assert!(v["type"].as_str().unwrap().starts_with("urn:capgrasp:problem:"));
+    assert!(
+        v["type"]
+            .as_str()
+            .unwrap()
+            .starts_with("urn:capgrasp:problem:")
+    );
     assert!(!v["title"].as_str().unwrap().is_empty());
     assert!(!v["detail"].as_str().unwrap().is_empty());
     v
