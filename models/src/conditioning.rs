@@ -6,7 +6,9 @@ use nalgebra::{Isometry3, Point3, Unit, UnitQuaternion, Vector3};
 use rand::Rng;
 
 use crate::error::ModelError;
-use crate::geometry::{ApproachSpace, Grasp, PANDA_CONTROL_POINTS, control_points, symmetric_control_points};
+use crate::geometry::{
+    ApproachSpace, Grasp, PANDA_CONTROL_POINTS, control_points, symmetric_control_points,
+};
 use crate::nets::pointnet2::{ObjectGrouping, PointNet2Config, centroid, resample_cloud};
 
 /// A cloud resampled to the backbone's size, centred on its centroid (translation
@@ -26,7 +28,9 @@ impl PreparedCloud {
             return Err(ModelError::BadInput("the point cloud is empty".into()));
         }
         if !cloud.iter().all(|p| p.coords.iter().all(|c| c.is_finite())) {
-            return Err(ModelError::BadInput("the point cloud has non-finite points".into()));
+            return Err(ModelError::BadInput(
+                "the point cloud has non-finite points".into(),
+            ));
         }
         let resampled = resample_cloud(cloud, config.num_points);
         let c = centroid(&resampled);
@@ -61,7 +65,11 @@ impl PreparedCloud {
 
 /// Stage 1 and 2 of Algorithm 1: alpha ~ U(0, alpha_max] and v_A uniform (by area) on
 /// the spherical cap of half-angle alpha around the grasp's approach `v_g`.
-pub fn sample_cone_label<R: Rng>(v_g: &Unit<Vector3<f64>>, alpha_max: f64, rng: &mut R) -> (f64, Unit<Vector3<f64>>) {
+pub fn sample_cone_label<R: Rng>(
+    v_g: &Unit<Vector3<f64>>,
+    alpha_max: f64,
+    rng: &mut R,
+) -> (f64, Unit<Vector3<f64>>) {
     // U(0, a]: 1 - U[0, 1) lies in (0, 1].
     let alpha = alpha_max * (1.0 - rng.random::<f64>());
     let cos_t = 1.0 - rng.random::<f64>() * (1.0 - alpha.cos());
@@ -74,7 +82,11 @@ pub fn sample_cone_label<R: Rng>(v_g: &Unit<Vector3<f64>>, alpha_max: f64, rng: 
 
 /// Two unit vectors completing `v` to an orthonormal basis.
 pub fn orthonormal_pair(v: &Unit<Vector3<f64>>) -> (Vector3<f64>, Vector3<f64>) {
-    let helper = if v.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let helper = if v.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
     let e1 = v.cross(&helper).normalize();
     let e2 = v.cross(&e1);
     (e1, e2)
@@ -97,7 +109,10 @@ pub fn grasp_features(g: &Grasp, scale: f32) -> [f32; 7] {
 
 /// The 6 control points h(g) as f32 points (the discriminator's prefix).
 pub fn control_points_f32(g: &Grasp) -> Vec<Point3<f32>> {
-    control_points(g, &PANDA_CONTROL_POINTS).iter().map(|p| p.cast::<f32>()).collect()
+    control_points(g, &PANDA_CONTROL_POINTS)
+        .iter()
+        .map(|p| p.cast::<f32>())
+        .collect()
 }
 
 /// h(g) and its finger-swapped twin, flattened for (M, 6, 3) target tensors.
@@ -120,8 +135,7 @@ pub fn control_point_targets(grasps: &[Grasp]) -> (Vec<f32>, Vec<f32>) {
 pub fn grasps_from_tensors(q: &Tensor, t: &Tensor) -> Result<Vec<Grasp>, ModelError> {
     let q: Vec<Vec<f32>> = q.to_vec2()?;
     let t: Vec<Vec<f32>> = t.to_vec2()?;
-    Ok(q
-        .iter()
+    Ok(q.iter()
         .zip(&t)
         .map(|(q, t)| {
             let qq = nalgebra::Quaternion::new(q[0] as f64, q[1] as f64, q[2] as f64, q[3] as f64);

@@ -19,11 +19,11 @@ pub mod train;
 pub mod training_set;
 pub mod weights;
 
+pub use error::ModelError;
 pub use geometry::{
     ApproachSpace, Cone, GeometryError, Grasp, PANDA_CONTROL_POINTS, control_points,
     symmetric_control_points,
 };
 pub use gripper::Gripper;
-pub use error::ModelError;
-pub use training_set::{TrainingObject, TrainingSet, TrainingSetSummary, View};
 pub use sampler::{RefineMode, SampleOutput, Sampler, ScoredGrasp};
+pub use training_set::{TrainingObject, TrainingSet, TrainingSetSummary, View};

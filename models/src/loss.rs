@@ -39,7 +39,10 @@ pub fn control_points_tensor(
 }
 
 fn local_points(local: &[[f64; 3]; 6], device: &Device) -> candle_core::Result<Tensor> {
-    let v: Vec<f32> = local.iter().flat_map(|p| p.iter().map(|&c| c as f32)).collect();
+    let v: Vec<f32> = local
+        .iter()
+        .flat_map(|p| p.iter().map(|&c| c as f32))
+        .collect();
     Tensor::from_vec(v, (6, 3), device)
 }
 

@@ -33,7 +33,11 @@ pub fn accuracy(scores: &[f32], labels: &[bool]) -> f64 {
     if n == 0 {
         return 0.0;
     }
-    let ok = scores.iter().zip(labels).filter(|(s, l)| (**s >= 0.5) == **l).count();
+    let ok = scores
+        .iter()
+        .zip(labels)
+        .filter(|(s, l)| (**s >= 0.5) == **l)
+        .count();
     ok as f64 / n as f64
 }
 

@@ -59,6 +59,8 @@ pub fn project_into_cone(g: &Grasp, cone: &Cone) -> Grasp {
     rotate_about_centre(g, &UnitQuaternion::from_axis_angle(&rot_axis, turn))
 }
 
+type ScoringBatch = (BatchGrouping, Tensor, Vec<Vec<Point3<f32>>>);
+
 /// Scores grasps with the discriminator against one prepared cloud.
 pub struct GraspScorer<'a> {
     pub discriminator: &'a Discriminator,
@@ -69,7 +71,7 @@ pub struct GraspScorer<'a> {
 }
 
 impl GraspScorer<'_> {
-    fn batch(&self, grasps: &[Grasp]) -> Result<(BatchGrouping, Tensor, Vec<Vec<Point3<f32>>>), ModelError> {
+    fn batch(&self, grasps: &[Grasp]) -> Result<ScoringBatch, ModelError> {
         let prefix: Vec<Vec<Point3<f32>>> = grasps.iter().map(control_points_f32).collect();
         let samples: Vec<GroupingSample<'_>> = prefix
             .iter()
@@ -94,7 +96,9 @@ impl GraspScorer<'_> {
         }
         let (g, cloud, prefix) = self.batch(grasps)?;
         let pre = points_tensor(&prefix, self.device)?;
-        let logits = self.discriminator.forward(&g, &g.positions(Some(&pre), &cloud)?)?;
+        let logits = self
+            .discriminator
+            .forward(&g, &g.positions(Some(&pre), &cloud)?)?;
         Ok(sigmoid(&logits)?.to_vec1()?)
     }
 
@@ -117,16 +121,22 @@ impl GraspScorer<'_> {
         // Linearised at zero: the exact gradient of exp(w) about the pivot, plus dt.
         let arm = a.broadcast_sub(&pivots)?;
         let moved = ((&a + cross(w.as_tensor(), &arm)?)?.broadcast_add(dt.as_tensor()))?;
-        let logits = self.discriminator.forward(&g, &g.positions(Some(&moved), &cloud)?)?;
+        let logits = self
+            .discriminator
+            .forward(&g, &g.positions(Some(&moved), &cloud)?)?;
         let d = sigmoid(&logits)?;
         let grads = d.sum_all()?.backward()?;
         let flat = |v: &Var| -> Result<Vec<[f64; 3]>, ModelError> {
-            let t = grads
-                .get(v.as_tensor())
-                .cloned()
-                .unwrap_or(Tensor::zeros((m, 1, 3), candle_core::DType::F32, self.device)?);
+            let t = grads.get(v.as_tensor()).cloned().unwrap_or(Tensor::zeros(
+                (m, 1, 3),
+                candle_core::DType::F32,
+                self.device,
+            )?);
             let rows: Vec<Vec<f32>> = t.reshape((m, 3))?.to_vec2()?;
-            Ok(rows.iter().map(|r| [r[0] as f64, r[1] as f64, r[2] as f64]).collect())
+            Ok(rows
+                .iter()
+                .map(|r| [r[0] as f64, r[1] as f64, r[2] as f64])
+                .collect())
         };
         Ok(ScoreGradients {
             scores: d.to_vec1()?,
@@ -232,9 +242,19 @@ pub fn metropolis_hastings(
         None => start.to_vec(),
     };
     let mut d = scorer.scores(&cur)?;
-    let mut best: Vec<Refined> = cur.iter().zip(&d).map(|(g, s)| Refined { grasp: *g, score: *s }).collect();
+    let mut best: Vec<Refined> = cur
+        .iter()
+        .zip(&d)
+        .map(|(g, s)| Refined {
+            grasp: *g,
+            score: *s,
+        })
+        .collect();
     for step in 0..cfg.mh_steps {
-        task.checkpoint(step as f64 / cfg.mh_steps as f64, "Metropolis-Hastings refinement")?;
+        task.checkpoint(
+            step as f64 / cfg.mh_steps as f64,
+            "Metropolis-Hastings refinement",
+        )?;
         let proposals: Vec<Grasp> = cur.iter().map(|g| propose(g, cfg, &mut rng)).collect();
         // Only proposals with a possibly non-zero D are scored.
         let live: Vec<usize> = (0..proposals.len())
@@ -280,13 +300,25 @@ pub fn gradient_ascent(
         Some(c) => start.iter().map(|g| project_into_cone(g, c)).collect(),
         None => start.to_vec(),
     };
-    let mut best: Vec<Refined> = cur.iter().map(|g| Refined { grasp: *g, score: -1.0 }).collect();
+    let mut best: Vec<Refined> = cur
+        .iter()
+        .map(|g| Refined {
+            grasp: *g,
+            score: -1.0,
+        })
+        .collect();
     for step in 0..=cfg.gradient_steps {
-        task.checkpoint(step as f64 / (cfg.gradient_steps + 1) as f64, "gradient refinement")?;
+        task.checkpoint(
+            step as f64 / (cfg.gradient_steps + 1) as f64,
+            "gradient refinement",
+        )?;
         if step == cfg.gradient_steps {
             for (b, (g, s)) in best.iter_mut().zip(cur.iter().zip(scorer.scores(&cur)?)) {
                 if s > b.score {
-                    *b = Refined { grasp: *g, score: s };
+                    *b = Refined {
+                        grasp: *g,
+                        score: s,
+                    };
                 }
             }
             break;
@@ -299,8 +331,14 @@ pub fn gradient_ascent(
                     score: sg.scores[i],
                 };
             }
-            let dt = clip(Vector3::from(sg.translation[i]) * cfg.kappa_translation, cfg.max_translation_step);
-            let dw = clip(Vector3::from(sg.rotation[i]) * cfg.kappa_rotation, cfg.max_rotation_step);
+            let dt = clip(
+                Vector3::from(sg.translation[i]) * cfg.kappa_translation,
+                cfg.max_translation_step,
+            );
+            let dw = clip(
+                Vector3::from(sg.rotation[i]) * cfg.kappa_rotation,
+                cfg.max_rotation_step,
+            );
             let rotated = rotate_about_centre(&cur[i], &UnitQuaternion::from_scaled_axis(dw));
             let next = Grasp::new(rotated.rotation, rotated.position + dt);
             cur[i] = match cone {

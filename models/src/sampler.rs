@@ -99,7 +99,9 @@ impl Sampler {
         let mut s = Self::new(cvae, disc, device);
         if let Ok(text) = std::fs::read_to_string(dir.join(weights::SAMPLER_CONFIG))
             && let Ok(v) = serde_json::from_str::<serde_json::Value>(&text)
-            && let Some(a) = v.pointer("/training/alpha_max_deg").and_then(|a| a.as_f64())
+            && let Some(a) = v
+                .pointer("/training/alpha_max_deg")
+                .and_then(|a| a.as_f64())
         {
             s.alpha_max = a.to_radians();
         }
@@ -127,7 +129,9 @@ impl Sampler {
     ) -> Result<SampleOutput, ModelError> {
         let start = Instant::now();
         if n == 0 || n > MAX_GRASPS {
-            return Err(ModelError::BadInput(format!("the number of grasps must be in 1..={MAX_GRASPS}, got {n}")));
+            return Err(ModelError::BadInput(format!(
+                "the number of grasps must be in 1..={MAX_GRASPS}, got {n}"
+            )));
         }
         task.checkpoint(0.0, "preparing the cloud")?;
         let space = ApproachSpace::for_cone(cone);
@@ -150,7 +154,11 @@ impl Sampler {
         };
         // The same cone in the approach space: axis -y.
         let cone_a = Cone::new(-Vector3::y(), cone.half_angle())?;
-        let sub = SubTask { task, from: 0.5, to: 0.95 };
+        let sub = SubTask {
+            task,
+            from: 0.5,
+            to: 0.95,
+        };
         let refined: Vec<(Grasp, f32)> = match refine {
             RefineMode::None => {
                 let mut s = Vec::with_capacity(n);
@@ -166,10 +174,12 @@ impl Sampler {
                     .map(|r| (r.grasp, r.score))
                     .collect()
             }
-            RefineMode::Gradient => gradient_ascent(&scorer, &approach, Some(&cone_a), &self.refine, &sub)?
-                .into_iter()
-                .map(|r| (r.grasp, r.score))
-                .collect(),
+            RefineMode::Gradient => {
+                gradient_ascent(&scorer, &approach, Some(&cone_a), &self.refine, &sub)?
+                    .into_iter()
+                    .map(|r| (r.grasp, r.score))
+                    .collect()
+            }
         };
         let mut grasps: Vec<ScoredGrasp> = refined
             .iter()
@@ -225,7 +235,9 @@ impl Sampler {
             let clouds = BatchGrouping::clouds_tensor(&[&points], &self.device)?
                 .broadcast_as((m, np, 3))?
                 .contiguous()?;
-            let z: Vec<f32> = (0..m * latent).map(|_| StandardNormal.sample(&mut rng)).collect();
+            let z: Vec<f32> = (0..m * latent)
+                .map(|_| StandardNormal.sample(&mut rng))
+                .collect();
             let z = Tensor::from_vec(z, (m, latent), &self.device)?;
             let a = Tensor::full(alpha, (m, 1), &self.device)?;
             let d = self.cvae.decode(&g, &g.positions(None, &clouds)?, &z, &a)?;
@@ -245,7 +257,10 @@ struct SubTask<'a> {
 
 impl Task for SubTask<'_> {
     fn progress(&self, fraction: f64, message: &str) {
-        self.task.progress(self.from + (self.to - self.from) * fraction.clamp(0.0, 1.0), message);
+        self.task.progress(
+            self.from + (self.to - self.from) * fraction.clamp(0.0, 1.0),
+            message,
+        );
     }
     fn is_cancelled(&self) -> bool {
         self.task.is_cancelled()

@@ -42,11 +42,19 @@ pub struct TrainingObject {
 
 impl TrainingObject {
     pub fn positives(&self) -> impl Iterator<Item = &Grasp> {
-        self.grasps.iter().zip(&self.success).filter(|(_, s)| **s).map(|(g, _)| g)
+        self.grasps
+            .iter()
+            .zip(&self.success)
+            .filter(|(_, s)| **s)
+            .map(|(g, _)| g)
     }
 
     pub fn failures(&self) -> impl Iterator<Item = &Grasp> {
-        self.grasps.iter().zip(&self.success).filter(|(_, s)| !**s).map(|(g, _)| g)
+        self.grasps
+            .iter()
+            .zip(&self.success)
+            .filter(|(_, s)| !**s)
+            .map(|(g, _)| g)
     }
 }
 
@@ -72,14 +80,17 @@ impl TrainingSet {
     /// Reject sets a trainer cannot use, with a message naming the offending object.
     pub fn validate(&self) -> Result<TrainingSetSummary, ModelError> {
         if self.objects.is_empty() {
-            return Err(ModelError::BadTrainingSet("the training set has no objects".into()));
+            return Err(ModelError::BadTrainingSet(
+                "the training set has no objects".into(),
+            ));
         }
         let mut s = TrainingSetSummary {
             objects: self.objects.len(),
             ..Default::default()
         };
         for o in &self.objects {
-            let bad = |why: String| ModelError::BadTrainingSet(format!("object {:?}: {why}", o.name));
+            let bad =
+                |why: String| ModelError::BadTrainingSet(format!("object {:?}: {why}", o.name));
             if o.grasps.len() != o.success.len() {
                 return Err(bad(format!(
                     "{} grasps but {} labels",
@@ -94,11 +105,20 @@ impl TrainingSet {
                 if v.cloud.is_empty() {
                     return Err(bad(format!("view {i} has an empty cloud")));
                 }
-                if !v.cloud.iter().all(|p| p.coords.iter().all(|c| c.is_finite())) {
+                if !v
+                    .cloud
+                    .iter()
+                    .all(|p| p.coords.iter().all(|c| c.is_finite()))
+                {
                     return Err(bad(format!("view {i} has non-finite points")));
                 }
             }
-            if !o.grasps.iter().chain(&o.hard_negatives).all(Grasp::is_finite) {
+            if !o
+                .grasps
+                .iter()
+                .chain(&o.hard_negatives)
+                .all(Grasp::is_finite)
+            {
                 return Err(bad("has a non-finite grasp".into()));
             }
             s.views += o.views.len();
@@ -107,7 +127,9 @@ impl TrainingSet {
             s.hard_negatives += o.hard_negatives.len();
         }
         if s.positives == 0 {
-            return Err(ModelError::BadTrainingSet("the training set has no successful grasps".into()));
+            return Err(ModelError::BadTrainingSet(
+                "the training set has no successful grasps".into(),
+            ));
         }
         Ok(s)
     }

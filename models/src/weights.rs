@@ -36,7 +36,9 @@ fn weights_error(path: &Path, detail: impl std::fmt::Display) -> ModelError {
 pub fn read_model_config<T: DeserializeOwned>(path: &Path) -> Result<T, ModelError> {
     let text = std::fs::read_to_string(path).map_err(|e| weights_error(path, e))?;
     let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| weights_error(path, e))?;
-    let model = v.get("model").ok_or_else(|| weights_error(path, "no \"model\" entry"))?;
+    let model = v
+        .get("model")
+        .ok_or_else(|| weights_error(path, "no \"model\" entry"))?;
     serde_json::from_value(model.clone()).map_err(|e| weights_error(path, e))
 }
 
@@ -88,7 +90,8 @@ pub fn load_discriminator(dir: &Path, device: &Device) -> Result<Discriminator, 
 /// Write a JSON file atomically.
 pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), ModelError> {
     let tmp = path.with_extension("json.tmp");
-    let text = serde_json::to_string_pretty(value).map_err(|e| ModelError::BadInput(e.to_string()))?;
+    let text =
+        serde_json::to_string_pretty(value).map_err(|e| ModelError::BadInput(e.to_string()))?;
     std::fs::write(&tmp, text).map_err(|e| ModelError::io(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| ModelError::io(path, e))
 }

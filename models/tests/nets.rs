@@ -3,15 +3,21 @@
 
 mod common;
 
-use capgrasp_models::conditioning::{PreparedCloud, control_point_targets, control_points_f32, grasp_features};
-use capgrasp_models::loss::{bce_with_logits, control_point_l1, control_points_tensor, kl_divergence};
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{Optimizer, VarBuilder, VarMap};
+use capgrasp_models::conditioning::{
+    PreparedCloud, control_point_targets, control_points_f32, grasp_features,
+};
+use capgrasp_models::loss::{
+    bce_with_logits, control_point_l1, control_points_tensor, kl_divergence,
+};
 use capgrasp_models::nets::pointnet2::{farthest_point_sample, points_tensor};
 use capgrasp_models::nets::{BatchGrouping, Cvae, Discriminator, GroupingSample};
 use capgrasp_models::task::{Silent, Task};
-use capgrasp_models::train::{DiscriminatorTrainConfig, SamplerTrainConfig, TrainConfig, train_discriminator, train_sampler};
+use capgrasp_models::train::{
+    DiscriminatorTrainConfig, SamplerTrainConfig, TrainConfig, train_discriminator, train_sampler,
+};
 use capgrasp_models::{ApproachSpace, Grasp, ModelError, PANDA_CONTROL_POINTS};
-use candle_core::{DType, Device, Tensor};
-use candle_nn::{Optimizer, VarBuilder, VarMap};
 use common::*;
 use nalgebra::{Point3, Vector3};
 
@@ -43,7 +49,11 @@ fn cvae_shapes_and_gradients_reach_every_weight() {
     let dev = Device::Cpu;
     let vm = VarMap::new();
     let net = Cvae::new(&tiny_cvae(), VarBuilder::from_varmap(&vm, DType::F32, &dev)).unwrap();
-    let cloud = PreparedCloud::new(&tiny_backbone(), &box_cloud(Vector3::new(0.1, 0.2, 0.3), 400, 1)).unwrap();
+    let cloud = PreparedCloud::new(
+        &tiny_backbone(),
+        &box_cloud(Vector3::new(0.1, 0.2, 0.3), 400, 1),
+    )
+    .unwrap();
     // The cloud is centred.
     let c = capgrasp_models::nets::pointnet2::centroid(&cloud.points);
     assert!(c.norm() < 1e-5);
@@ -60,20 +70,32 @@ fn cvae_shapes_and_gradients_reach_every_weight() {
     let d = net.decode(&g, &pos, &mu, &alpha).unwrap();
     assert_eq!(d.quaternion.dims(), &[m, 4]);
     assert_eq!(d.translation.dims(), &[m, 3]);
-    let norms: Vec<f32> = d.quaternion.sqr().unwrap().sum(1).unwrap().to_vec1().unwrap();
+    let norms: Vec<f32> = d
+        .quaternion
+        .sqr()
+        .unwrap()
+        .sum(1)
+        .unwrap()
+        .to_vec1()
+        .unwrap();
     assert!(norms.iter().all(|n| (n - 1.0).abs() < 1e-4), "{norms:?}");
     let pred = control_points_tensor(&d.quaternion, &d.translation, &PANDA_CONTROL_POINTS).unwrap();
     let (a, b) = control_point_targets(&[grasp; 3]);
     let ta = Tensor::from_vec(a, (m, 6, 3), &dev).unwrap();
     let tb = Tensor::from_vec(b, (m, 6, 3), &dev).unwrap();
-    let loss = (control_point_l1(&pred, &ta, &tb).unwrap().mean_all().unwrap()
+    let loss = (control_point_l1(&pred, &ta, &tb)
+        .unwrap()
+        .mean_all()
+        .unwrap()
         + kl_divergence(&mu, &logvar).unwrap().mean_all().unwrap())
     .unwrap();
     let grads = loss.backward().unwrap();
     let vars = vm.data().lock().unwrap();
     assert!(!vars.is_empty());
     for (name, v) in vars.iter() {
-        let gr = grads.get(v.as_tensor()).unwrap_or_else(|| panic!("no gradient for {name}"));
+        let gr = grads
+            .get(v.as_tensor())
+            .unwrap_or_else(|| panic!("no gradient for {name}"));
         let s: f32 = gr.abs().unwrap().sum_all().unwrap().to_scalar().unwrap();
         assert!(s.is_finite() && s > 0.0, "zero gradient for {name}");
     }
@@ -81,12 +103,19 @@ fn cvae_shapes_and_gradients_reach_every_weight() {
 
 #[test]
 fn control_points_tensor_matches_geometry() {
-    let g = grasp_towards(Vector3::new(0.3, -1.0, 0.2), Vector3::new(0.01, 0.02, -0.03), 1.1);
+    let g = grasp_towards(
+        Vector3::new(0.3, -1.0, 0.2),
+        Vector3::new(0.01, 0.02, -0.03),
+        1.1,
+    );
     let q = g.wxyz();
     let qt = Tensor::from_vec(q.map(|v| v as f32).to_vec(), (1, 4), &Device::Cpu).unwrap();
     let p = g.position.cast::<f32>();
     let tt = Tensor::from_vec(vec![p.x, p.y, p.z], (1, 3), &Device::Cpu).unwrap();
-    let h: Vec<Vec<Vec<f32>>> = control_points_tensor(&qt, &tt, &PANDA_CONTROL_POINTS).unwrap().to_vec3().unwrap();
+    let h: Vec<Vec<Vec<f32>>> = control_points_tensor(&qt, &tt, &PANDA_CONTROL_POINTS)
+        .unwrap()
+        .to_vec3()
+        .unwrap();
     for (a, b) in h[0].iter().zip(control_points_f32(&g)) {
         assert!((Vector3::new(a[0], a[1], a[2]) - b.coords).norm() < 1e-5);
     }
@@ -96,7 +125,11 @@ fn control_points_tensor_matches_geometry() {
 fn discriminator_shapes_and_gradients_reach_weights_and_grasp() {
     let dev = Device::Cpu;
     let vm = VarMap::new();
-    let net = Discriminator::new(&tiny_discriminator(), VarBuilder::from_varmap(&vm, DType::F32, &dev)).unwrap();
+    let net = Discriminator::new(
+        &tiny_discriminator(),
+        VarBuilder::from_varmap(&vm, DType::F32, &dev),
+    )
+    .unwrap();
     let cloud = PreparedCloud::new(&tiny_backbone(), &box_cloud(Vector3::zeros(), 400, 2)).unwrap();
     let grasps = [
         grasp_towards(-Vector3::z(), Vector3::new(0.0, 0.0, 0.03), 0.0),
@@ -113,18 +146,41 @@ fn discriminator_shapes_and_gradients_reach_weights_and_grasp() {
         .collect();
     let g = BatchGrouping::new(&tiny_backbone(), &samples, &dev).unwrap();
     let pre = candle_core::Var::from_tensor(&points_tensor(&prefix, &dev).unwrap()).unwrap();
-    let pos = g.positions(Some(pre.as_tensor()), &clouds(&cloud.points, 2)).unwrap();
+    let pos = g
+        .positions(Some(pre.as_tensor()), &clouds(&cloud.points, 2))
+        .unwrap();
     let logits = net.forward(&g, &pos).unwrap();
     assert_eq!(logits.dims(), &[2]);
     let labels = Tensor::new(&[1f32, 0.0], &dev).unwrap();
     let loss = bce_with_logits(&logits, &labels).unwrap();
     let grads = loss.backward().unwrap();
     for (name, v) in vm.data().lock().unwrap().iter() {
-        let gr = grads.get(v.as_tensor()).unwrap_or_else(|| panic!("no gradient for {name}"));
-        assert!(gr.abs().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap() > 0.0, "zero gradient for {name}");
+        let gr = grads
+            .get(v.as_tensor())
+            .unwrap_or_else(|| panic!("no gradient for {name}"));
+        assert!(
+            gr.abs()
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap()
+                > 0.0,
+            "zero gradient for {name}"
+        );
     }
-    let gp = grads.get(pre.as_tensor()).expect("gradient reaches the control points");
-    assert!(gp.abs().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap() > 0.0);
+    let gp = grads
+        .get(pre.as_tensor())
+        .expect("gradient reaches the control points");
+    assert!(
+        gp.abs()
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap()
+            > 0.0
+    );
 }
 
 #[test]
@@ -172,9 +228,15 @@ fn cvae_loss_decreases_on_a_tiny_overfit_set() {
     for _ in 0..80 {
         let (mu, logvar) = net.encode(&g, &pos, &gf, &alpha).unwrap();
         let d = net.decode(&g, &pos, &mu, &alpha).unwrap();
-        let pred = control_points_tensor(&d.quaternion, &d.translation, &PANDA_CONTROL_POINTS).unwrap();
-        let rec = control_point_l1(&pred, &ta, &tb).unwrap().mean_all().unwrap();
-        let loss = (&rec + (kl_divergence(&mu, &logvar).unwrap().mean_all().unwrap() * 1e-2).unwrap()).unwrap();
+        let pred =
+            control_points_tensor(&d.quaternion, &d.translation, &PANDA_CONTROL_POINTS).unwrap();
+        let rec = control_point_l1(&pred, &ta, &tb)
+            .unwrap()
+            .mean_all()
+            .unwrap();
+        let loss = (&rec
+            + (kl_divergence(&mu, &logvar).unwrap().mean_all().unwrap() * 1e-2).unwrap())
+        .unwrap();
         losses.push(rec.to_scalar::<f32>().unwrap());
         opt.backward_step(&loss).unwrap();
     }
@@ -219,14 +281,24 @@ fn sampler_training_checkpoints_and_resumes() {
     let cancel = CancelAfter(std::sync::atomic::AtomicUsize::new(5));
     match train_sampler(&set, &cfg, dir.path(), true, &cancel) {
         Err(ModelError::Cancelled(_)) => {}
-        other => panic!("expected cancellation, got {:?}", other.map(|r| r.epochs.len())),
+        other => panic!(
+            "expected cancellation, got {:?}",
+            other.map(|r| r.epochs.len())
+        ),
     }
-    let state: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("sampler_state.json")).unwrap()).unwrap();
+    let state: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("sampler_state.json")).unwrap(),
+    )
+    .unwrap();
     assert_eq!(state["epochs_done"], 1);
     let report = train_sampler(&set, &cfg, dir.path(), true, &Silent).unwrap();
     assert_eq!(report.epochs.len(), 3);
-    assert!(report.epochs.iter().all(|e| e.train_loss.is_finite() && e.validation_loss.is_finite()));
+    assert!(
+        report
+            .epochs
+            .iter()
+            .all(|e| e.train_loss.is_finite() && e.validation_loss.is_finite())
+    );
     assert!(report.epochs[2].learning_rate < report.epochs[0].learning_rate);
     for f in ["sampler.safetensors", "sampler.json", "data_recipe.json"] {
         assert!(dir.path().join(f).is_file(), "{f} missing");
@@ -234,7 +306,10 @@ fn sampler_training_checkpoints_and_resumes() {
     // A different configuration cannot resume this checkpoint.
     let mut other = cfg.clone();
     other.training.learning_rate = 1e-3;
-    assert!(matches!(train_sampler(&set, &other, dir.path(), true, &Silent), Err(ModelError::BadConfig(_))));
+    assert!(matches!(
+        train_sampler(&set, &other, dir.path(), true, &Silent),
+        Err(ModelError::BadConfig(_))
+    ));
 }
 
 #[test]
@@ -248,7 +323,9 @@ fn discriminator_training_reports_auc() {
     };
     let report = train_discriminator(&set, &cfg, None, dir.path(), false, &Silent).unwrap();
     assert_eq!(report.epochs.len(), 2);
-    let auc = report.epochs[1].validation_auc.expect("both classes in validation");
+    let auc = report.epochs[1]
+        .validation_auc
+        .expect("both classes in validation");
     assert!((0.0..=1.0).contains(&auc));
     assert!(dir.path().join("discriminator.safetensors").is_file());
 }

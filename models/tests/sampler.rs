@@ -3,12 +3,14 @@
 
 mod common;
 
+use candle_core::Device;
 use capgrasp_models::conditioning::PreparedCloud;
-use capgrasp_models::refine::{GraspScorer, RefineConfig, gradient_ascent, metropolis_hastings, project_into_cone};
+use capgrasp_models::refine::{
+    GraspScorer, RefineConfig, gradient_ascent, metropolis_hastings, project_into_cone,
+};
 use capgrasp_models::task::Silent;
 use capgrasp_models::weights::{self, build_cvae, build_discriminator};
 use capgrasp_models::{ApproachSpace, Cone, RefineMode, Sampler};
-use candle_core::Device;
 use common::*;
 use nalgebra::{Unit, Vector3};
 use proptest::prelude::*;
@@ -19,7 +21,11 @@ fn save_random_weights(dir: &std::path::Path) -> Sampler {
     let (disc, vm_d) = build_discriminator(&tiny_discriminator(), &dev).unwrap();
     weights::save_varmap(&vm_s, &dir.join(weights::SAMPLER_WEIGHTS)).unwrap();
     weights::save_varmap(&vm_d, &dir.join(weights::DISCRIMINATOR_WEIGHTS)).unwrap();
-    weights::write_json(&dir.join(weights::SAMPLER_CONFIG), &serde_json::json!({"model": tiny_cvae()})).unwrap();
+    weights::write_json(
+        &dir.join(weights::SAMPLER_CONFIG),
+        &serde_json::json!({"model": tiny_cvae()}),
+    )
+    .unwrap();
     weights::write_json(
         &dir.join(weights::DISCRIMINATOR_CONFIG),
         &serde_json::json!({"model": tiny_discriminator()}),
@@ -60,21 +66,40 @@ fn weights_load_and_sampling_is_deterministic() {
     let loaded = Sampler::load(dir.path()).unwrap();
     let cloud = box_cloud(Vector3::new(0.1, 0.0, 0.5), 500, 6);
     let cone = Cone::from_degrees(Vector3::new(0.0, 0.0, -1.0), 45.0).unwrap();
-    let a = loaded.sample(&cloud, &cone, 20, RefineMode::None, 42, &Silent).unwrap();
-    let b = loaded.sample(&cloud, &cone, 20, RefineMode::None, 42, &Silent).unwrap();
-    let c = in_memory.sample(&cloud, &cone, 20, RefineMode::None, 42, &Silent).unwrap();
+    let a = loaded
+        .sample(&cloud, &cone, 20, RefineMode::None, 42, &Silent)
+        .unwrap();
+    let b = loaded
+        .sample(&cloud, &cone, 20, RefineMode::None, 42, &Silent)
+        .unwrap();
+    let c = in_memory
+        .sample(&cloud, &cone, 20, RefineMode::None, 42, &Silent)
+        .unwrap();
     assert_eq!(a.grasps.len(), 20);
     for ((x, y), z) in a.grasps.iter().zip(&b.grasps).zip(&c.grasps) {
         assert_eq!(x.grasp, y.grasp);
         assert_eq!(x.score, y.score);
         assert_eq!(x.grasp, z.grasp);
     }
-    let d = loaded.sample(&cloud, &cone, 20, RefineMode::None, 43, &Silent).unwrap();
-    assert!(a.grasps.iter().zip(&d.grasps).any(|(x, y)| x.grasp != y.grasp));
+    let d = loaded
+        .sample(&cloud, &cone, 20, RefineMode::None, 43, &Silent)
+        .unwrap();
+    assert!(
+        a.grasps
+            .iter()
+            .zip(&d.grasps)
+            .any(|(x, y)| x.grasp != y.grasp)
+    );
     // Constrained refinement keeps everything in the cone even for untrained weights.
-    let r = loaded.sample(&cloud, &cone, 20, RefineMode::Constrained, 1, &Silent).unwrap();
+    let r = loaded
+        .sample(&cloud, &cone, 20, RefineMode::Constrained, 1, &Silent)
+        .unwrap();
     assert_eq!(r.kept_ratio, 1.0);
-    assert!(r.grasps.iter().all(|g| g.in_cone && g.cone_angle_deg <= 45.0 + 1e-6));
+    assert!(
+        r.grasps
+            .iter()
+            .all(|g| g.in_cone && g.cone_angle_deg <= 45.0 + 1e-6)
+    );
 }
 
 #[test]
@@ -83,7 +108,11 @@ fn missing_or_bad_weights_are_clear_errors() {
     let e = Sampler::load(dir.path()).err().unwrap().to_string();
     assert!(e.contains("sampler.json"), "{e}");
     save_random_weights(dir.path());
-    std::fs::write(dir.path().join(weights::DISCRIMINATOR_WEIGHTS), b"not safetensors").unwrap();
+    std::fs::write(
+        dir.path().join(weights::DISCRIMINATOR_WEIGHTS),
+        b"not safetensors",
+    )
+    .unwrap();
     assert!(Sampler::load(dir.path()).is_err());
 }
 
@@ -92,12 +121,21 @@ fn bad_requests_are_rejected() {
     let dir = tempfile::tempdir().unwrap();
     let s = save_random_weights(dir.path());
     let cone = Cone::from_degrees(Vector3::z(), 30.0).unwrap();
-    assert!(s.sample(&[], &cone, 10, RefineMode::None, 0, &Silent).is_err());
+    assert!(
+        s.sample(&[], &cone, 10, RefineMode::None, 0, &Silent)
+            .is_err()
+    );
     let cloud = box_cloud(Vector3::zeros(), 50, 1);
-    assert!(s.sample(&cloud, &cone, 0, RefineMode::None, 0, &Silent).is_err());
+    assert!(
+        s.sample(&cloud, &cone, 0, RefineMode::None, 0, &Silent)
+            .is_err()
+    );
     let mut nan = cloud.clone();
     nan[3].x = f32::NAN;
-    assert!(s.sample(&nan, &cone, 5, RefineMode::None, 0, &Silent).is_err());
+    assert!(
+        s.sample(&nan, &cone, 5, RefineMode::None, 0, &Silent)
+            .is_err()
+    );
     assert!("sideways".parse::<RefineMode>().is_err());
 }
 

@@ -71,8 +71,9 @@ impl PointNet2Config {
         }
     }
 
-    /// A narrow configuration that trains on 2 CPU cores (about 25 MFLOP per sample).
-    /// Radii are larger than the reference because there are fewer centroids.
+    /// A narrow configuration that trains on 2 CPU cores (about 10 MFLOP per decoded
+    /// grasp, 12.5 MFLOP per discriminator score). Radii are larger than the reference
+    /// because there are fewer centroids; balls hold 8 points.
     pub fn small() -> Self {
         Self {
             num_points: 1024,
@@ -80,13 +81,13 @@ impl PointNet2Config {
                 SetAbstractionConfig {
                     npoint: 64,
                     radius: 0.03,
-                    nsample: 16,
+                    nsample: 8,
                     mlp: vec![32, 32, 64],
                 },
                 SetAbstractionConfig {
                     npoint: 16,
                     radius: 0.06,
-                    nsample: 16,
+                    nsample: 8,
                     mlp: vec![64, 64, 128],
                 },
             ],
@@ -104,7 +105,10 @@ impl PointNet2Config {
         let mut prev = self.num_points;
         for (i, l) in self.levels.iter().enumerate() {
             if l.npoint == 0 || l.npoint > prev {
-                return bad(format!("level {i}: npoint {} must be in 1..={prev}", l.npoint));
+                return bad(format!(
+                    "level {i}: npoint {} must be in 1..={prev}",
+                    l.npoint
+                ));
             }
             if l.nsample == 0 || !(l.radius.is_finite() && l.radius > 0.0) {
                 return bad(format!("level {i}: nsample and radius must be positive"));
@@ -123,9 +127,38 @@ impl PointNet2Config {
         Ok(())
     }
 
+    /// Multiply-add FLOPs (2 per MAC) of one sample's forward pass through the shared
+    /// MLPs and FC layers; `sample_features` and `prefix` as in [`PointNet2::new`].
+    pub fn flops_per_sample(&self, sample_features: usize, prefix: usize) -> f64 {
+        let mlp = |input: usize, widths: &[usize]| -> f64 {
+            let mut c = input;
+            let mut f = 0.0;
+            for &w in widths {
+                f += 2.0 * (c * w) as f64;
+                c = w;
+            }
+            f
+        };
+        let mut total = 0.0;
+        let mut c = 3 + usize::from(prefix > 0) + sample_features;
+        let mut points = prefix + self.num_points;
+        for l in &self.levels {
+            let groups = (prefix + l.npoint) * l.nsample;
+            total += groups as f64 * mlp(c, &l.mlp);
+            c = 3 + l.mlp.last().copied().unwrap_or(0);
+            points = prefix + l.npoint;
+        }
+        total += points as f64 * mlp(c, &self.global_mlp);
+        total += mlp(self.global_mlp.last().copied().unwrap_or(0), &self.fc);
+        total
+    }
+
     /// Width of the backbone's output feature.
     pub fn out_dim(&self) -> usize {
-        *self.fc.last().unwrap_or(self.global_mlp.last().unwrap_or(&0))
+        *self
+            .fc
+            .last()
+            .unwrap_or(self.global_mlp.last().unwrap_or(&0))
     }
 }
 
@@ -265,7 +298,10 @@ impl BatchGrouping {
             return Err(ModelError::BadInput("empty batch".into()));
         }
         let q = samples[0].prefix.len();
-        if samples.iter().any(|s| s.prefix.len() != q || s.cloud.len() != config.num_points) {
+        if samples
+            .iter()
+            .any(|s| s.prefix.len() != q || s.cloud.len() != config.num_points)
+        {
             return Err(ModelError::BadInput(
                 "all samples of a batch need the same cloud size and prefix length".into(),
             ));
@@ -292,7 +328,11 @@ impl BatchGrouping {
                 let base = (si * p0) as u32;
                 // Level-0 index of a previous-level point (prefix first, then objects).
                 let to_level0 = |g: u32| -> u32 {
-                    if (g as usize) < q { g } else { q as u32 + obj[g as usize - q] }
+                    if (g as usize) < q {
+                        g
+                    } else {
+                        q as u32 + obj[g as usize - q]
+                    }
                 };
                 for c in 0..k {
                     group.clear();
@@ -380,7 +420,11 @@ impl BatchGrouping {
 
     /// The (M, P0, 3) positions tensor this grouping expects: prefix points first
     /// (`prefix`: (M, Q, 3)), then the clouds (M, N, 3).
-    pub fn positions(&self, prefix: Option<&Tensor>, clouds: &Tensor) -> candle_core::Result<Tensor> {
+    pub fn positions(
+        &self,
+        prefix: Option<&Tensor>,
+        clouds: &Tensor,
+    ) -> candle_core::Result<Tensor> {
         match prefix {
             Some(p) if self.prefix > 0 => Tensor::cat(&[p, clouds], 1),
             _ => Ok(clouds.clone()),
@@ -388,7 +432,10 @@ impl BatchGrouping {
     }
 
     /// Clouds of a batch as an (M, N, 3) tensor.
-    pub fn clouds_tensor(clouds: &[&[Point3<f32>]], device: &Device) -> candle_core::Result<Tensor> {
+    pub fn clouds_tensor(
+        clouds: &[&[Point3<f32>]],
+        device: &Device,
+    ) -> candle_core::Result<Tensor> {
         let n = clouds.first().map_or(0, |c| c.len());
         let mut v = Vec::with_capacity(clouds.len() * n * 3);
         for c in clouds {
@@ -421,7 +468,12 @@ pub struct SharedMlp {
 }
 
 impl SharedMlp {
-    pub fn new(input: usize, widths: &[usize], relu_last: bool, vb: VarBuilder) -> candle_core::Result<Self> {
+    pub fn new(
+        input: usize,
+        widths: &[usize],
+        relu_last: bool,
+        vb: VarBuilder,
+    ) -> candle_core::Result<Self> {
         let mut layers = Vec::with_capacity(widths.len());
         let mut c = input;
         for (i, &w) in widths.iter().enumerate() {
@@ -481,7 +533,12 @@ impl PointNet2 {
         let fc = if config.fc.is_empty() {
             None
         } else {
-            Some(SharedMlp::new(*config.global_mlp.last().unwrap_or(&0), &config.fc, true, vb.pp("fc"))?)
+            Some(SharedMlp::new(
+                *config.global_mlp.last().unwrap_or(&0),
+                &config.fc,
+                true,
+                vb.pp("fc"),
+            )?)
         };
         Ok(Self {
             config: config.clone(),
@@ -519,17 +576,26 @@ impl PointNet2 {
             if li == 0 {
                 if let Some(f) = sample_features {
                     let c = f.dim(1)?;
-                    parts.push(f.reshape((m, 1, 1, c))?.broadcast_as((m, k, s, c))?.contiguous()?);
+                    parts.push(
+                        f.reshape((m, 1, 1, c))?
+                            .broadcast_as((m, k, s, c))?
+                            .contiguous()?,
+                    );
                 }
             } else if let (Some(prev), Some(fi)) = (&feats, &idx.features) {
                 let (_, p, c) = prev.dims3()?;
-                parts.push(prev.reshape((m * p, c))?.index_select(fi, 0)?.reshape((m, k, s, c))?);
+                parts.push(
+                    prev.reshape((m * p, c))?
+                        .index_select(fi, 0)?
+                        .reshape((m, k, s, c))?,
+                );
             }
             let input = Tensor::cat(&parts, 3)?;
             feats = Some(mlp.forward(&input)?.max(2)?);
         }
         let p = g.global_points;
-        let xyz = (flat.index_select(&g.global, 0)?.reshape((m, p, 3))? * (1.0 / self.config.global_scale as f64))?;
+        let xyz = (flat.index_select(&g.global, 0)?.reshape((m, p, 3))?
+            * (1.0 / self.config.global_scale as f64))?;
         let mut parts = vec![xyz];
         match feats {
             Some(f) => parts.push(f),
@@ -543,7 +609,11 @@ impl PointNet2 {
                 }
                 if let Some(f) = sample_features {
                     let c = f.dim(1)?;
-                    parts.push(f.reshape((m, 1, c))?.broadcast_as((m, p, c))?.contiguous()?);
+                    parts.push(
+                        f.reshape((m, 1, c))?
+                            .broadcast_as((m, p, c))?
+                            .contiguous()?,
+                    );
                 }
             }
         }
@@ -559,7 +629,10 @@ impl PointNet2 {
 /// Resample a cloud to exactly `n` points: farthest point sampling (repeating when the
 /// cloud is smaller). Deterministic.
 pub fn resample_cloud(cloud: &[Point3<f32>], n: usize) -> Vec<Point3<f32>> {
-    farthest_point_sample(cloud, n).into_iter().map(|i| cloud[i]).collect()
+    farthest_point_sample(cloud, n)
+        .into_iter()
+        .map(|i| cloud[i])
+        .collect()
 }
 
 /// Mean of a cloud (f64 accumulation).

@@ -88,13 +88,17 @@ impl TrainConfig {
     pub fn lr_at(&self, step: usize, total: usize) -> f64 {
         let t = step as f64 / total.max(1) as f64;
         match self.schedule {
-            LrSchedule::Cosine => self.learning_rate * 0.5 * (1.0 + (std::f64::consts::PI * t).cos()),
+            LrSchedule::Cosine => {
+                self.learning_rate * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
+            }
             LrSchedule::Linear => self.learning_rate * (1.0 - t),
         }
     }
 
     pub(crate) fn epoch_rng(&self, epoch: usize) -> ChaCha8Rng {
-        ChaCha8Rng::seed_from_u64(self.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (epoch as u64 + 1))
+        ChaCha8Rng::seed_from_u64(
+            self.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (epoch as u64 + 1),
+        )
     }
 
     pub(crate) fn validation_rng(&self) -> ChaCha8Rng {
@@ -195,8 +199,12 @@ pub(crate) fn perturb<R: Rng>(g: &Grasp, t: f64, r: f64, rng: &mut R) -> Grasp {
     let z: f64 = rng.random_range(-1.0..=1.0);
     let phi = rng.random::<f64>() * std::f64::consts::TAU;
     let s = (1.0 - z * z).max(0.0).sqrt();
-    let axis = nalgebra::Unit::new_normalize(nalgebra::Vector3::new(s * phi.cos(), s * phi.sin(), z));
-    let rotated = crate::refine::rotate_about_centre(g, &UnitQuaternion::from_axis_angle(&axis, rng.random::<f64>() * r));
+    let axis =
+        nalgebra::Unit::new_normalize(nalgebra::Vector3::new(s * phi.cos(), s * phi.sin(), z));
+    let rotated = crate::refine::rotate_about_centre(
+        g,
+        &UnitQuaternion::from_axis_angle(&axis, rng.random::<f64>() * r),
+    );
     Grasp::new(rotated.rotation, rotated.position + dt)
 }
 
@@ -219,7 +227,12 @@ pub(crate) struct Checkpoint<'a> {
 impl Checkpoint<'_> {
     /// If `resume` and a checkpoint exists: check its config equals `config`, load the
     /// weights into `varmap` and return the state. Otherwise a fresh state.
-    pub fn start(&self, config: &serde_json::Value, varmap: &mut VarMap, resume: bool) -> Result<TrainState, ModelError> {
+    pub fn start(
+        &self,
+        config: &serde_json::Value,
+        varmap: &mut VarMap,
+        resume: bool,
+    ) -> Result<TrainState, ModelError> {
         std::fs::create_dir_all(self.dir).map_err(|e| ModelError::io(self.dir, e))?;
         let state_path = self.dir.join(self.state);
         if !(resume && state_path.is_file()) {
@@ -229,19 +242,34 @@ impl Checkpoint<'_> {
         let saved: serde_json::Value = std::fs::read_to_string(&cfg_path)
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok())
-            .ok_or_else(|| ModelError::BadConfig(format!("cannot resume: {} is missing or invalid", cfg_path.display())))?;
-        if saved.get("model") != config.get("model") || saved.get("training") != config.get("training") {
+            .ok_or_else(|| {
+                ModelError::BadConfig(format!(
+                    "cannot resume: {} is missing or invalid",
+                    cfg_path.display()
+                ))
+            })?;
+        if saved.get("model") != config.get("model")
+            || saved.get("training") != config.get("training")
+        {
             return Err(ModelError::BadConfig(format!(
                 "cannot resume: the configuration differs from the checkpoint's ({})",
                 cfg_path.display()
             )));
         }
         weights::load_varmap(varmap, &self.dir.join(self.weights))?;
-        let text = std::fs::read_to_string(&state_path).map_err(|e| ModelError::io(&state_path, e))?;
-        serde_json::from_str(&text).map_err(|e| ModelError::BadConfig(format!("invalid {}: {e}", state_path.display())))
+        let text =
+            std::fs::read_to_string(&state_path).map_err(|e| ModelError::io(&state_path, e))?;
+        serde_json::from_str(&text)
+            .map_err(|e| ModelError::BadConfig(format!("invalid {}: {e}", state_path.display())))
     }
 
-    pub fn save(&self, varmap: &VarMap, config: &serde_json::Value, recipe: &serde_json::Value, state: &TrainState) -> Result<(), ModelError> {
+    pub fn save(
+        &self,
+        varmap: &VarMap,
+        config: &serde_json::Value,
+        recipe: &serde_json::Value,
+        state: &TrainState,
+    ) -> Result<(), ModelError> {
         weights::save_varmap(varmap, &self.dir.join(self.weights))?;
         weights::write_json(&self.dir.join(self.config), config)?;
         weights::write_json(&self.dir.join(weights::DATA_RECIPE), recipe)?;

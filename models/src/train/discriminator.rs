@@ -15,8 +15,8 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use super::common::{
-    Checkpoint, Conditioned, EpochRecord, TrainConfig, TrainReport, condition, cpu, names, optimizer, perturb,
-    prepare_views, set_lr,
+    Checkpoint, Conditioned, EpochRecord, TrainConfig, TrainReport, condition, cpu, names,
+    optimizer, perturb, prepare_views, set_lr,
 };
 use crate::conditioning::{PreparedCloud, control_points_f32};
 use crate::error::ModelError;
@@ -105,7 +105,14 @@ impl Pools {
                     continue;
                 }
                 let perturbed: Vec<Grasp> = (0..cfg.perturbed_per_object)
-                    .map(|i| perturb(&pos[i % pos.len()], cfg.perturb_translation, cfg.perturb_rotation, &mut rng))
+                    .map(|i| {
+                        perturb(
+                            &pos[i % pos.len()],
+                            cfg.perturb_translation,
+                            cfg.perturb_rotation,
+                            &mut rng,
+                        )
+                    })
                     .collect();
                 let labels = l.label(o, &perturbed);
                 for (g, ok) in perturbed.iter().zip(labels) {
@@ -121,34 +128,49 @@ impl Pools {
     /// Draw one (slot, object, grasp, label) by the mix.
     fn draw<R: Rng>(&self, mix: &SampleMix, rng: &mut R) -> Option<(usize, usize, Grasp, bool)> {
         let w = [mix.positives, mix.hard_negatives, mix.failures];
-        let total: f64 = (0..3).filter(|&k| !self.pools[k].is_empty()).map(|k| w[k].max(0.0)).sum();
+        let total: f64 = (0..3)
+            .filter(|&k| !self.pools[k].is_empty())
+            .map(|k| w[k].max(0.0))
+            .sum();
         if total <= 0.0 {
             return None;
         }
         let mut u = rng.random::<f64>() * total;
-        for k in 0..3 {
-            if self.pools[k].is_empty() {
+        let mut kind = None;
+        for (k, pool) in self.pools.iter().enumerate() {
+            if pool.is_empty() {
                 continue;
             }
-            if u < w[k].max(0.0) || k == 2 {
-                let (s, o, g) = self.pools[k][rng.random_range(0..self.pools[k].len())];
-                return Some((s, o, g, k == 0));
+            kind = Some(k);
+            if u < w[k].max(0.0) {
+                break;
             }
             u -= w[k].max(0.0);
         }
-        let k = (0..3).rev().find(|&k| !self.pools[k].is_empty())?;
+        let k = kind?;
         let (s, o, g) = self.pools[k][rng.random_range(0..self.pools[k].len())];
         Some((s, o, g, k == 0))
     }
 
     fn sizes(&self) -> [usize; 3] {
-        [self.pools[0].len(), self.pools[1].len(), self.pools[2].len()]
+        [
+            self.pools[0].len(),
+            self.pools[1].len(),
+            self.pools[2].len(),
+        ]
     }
 }
 
-fn logits(net: &Discriminator, items: &[(Conditioned, bool)], views: &[Vec<PreparedCloud>]) -> Result<Tensor, ModelError> {
+fn logits(
+    net: &Discriminator,
+    items: &[(Conditioned, bool)],
+    views: &[Vec<PreparedCloud>],
+) -> Result<Tensor, ModelError> {
     let dev = cpu();
-    let prefix: Vec<Vec<nalgebra::Point3<f32>>> = items.iter().map(|(c, _)| control_points_f32(&c.grasp)).collect();
+    let prefix: Vec<Vec<nalgebra::Point3<f32>>> = items
+        .iter()
+        .map(|(c, _)| control_points_f32(&c.grasp))
+        .collect();
     let samples: Vec<GroupingSample<'_>> = items
         .iter()
         .zip(&prefix)
@@ -159,7 +181,8 @@ fn logits(net: &Discriminator, items: &[(Conditioned, bool)], views: &[Vec<Prepa
         })
         .collect();
     let g = BatchGrouping::new(&net.config().backbone, &samples, &dev)?;
-    let clouds: Vec<&[nalgebra::Point3<f32>]> = items.iter().map(|(c, _)| c.cloud.as_slice()).collect();
+    let clouds: Vec<&[nalgebra::Point3<f32>]> =
+        items.iter().map(|(c, _)| c.cloud.as_slice()).collect();
     let pos = g.positions(
         Some(&points_tensor(&prefix, &dev)?),
         &BatchGrouping::clouds_tensor(&clouds, &dev)?,
@@ -168,7 +191,10 @@ fn logits(net: &Discriminator, items: &[(Conditioned, bool)], views: &[Vec<Prepa
 }
 
 fn labels_tensor(items: &[(Conditioned, bool)]) -> Result<Tensor, ModelError> {
-    let v: Vec<f32> = items.iter().map(|(_, l)| if *l { 1.0 } else { 0.0 }).collect();
+    let v: Vec<f32> = items
+        .iter()
+        .map(|(_, l)| if *l { 1.0 } else { 0.0 })
+        .collect();
     Ok(Tensor::from_vec(v, items.len(), &cpu())?)
 }
 
@@ -202,7 +228,8 @@ pub fn train_discriminator(
 
     let dev = cpu();
     let (net, mut varmap) = build_discriminator(&config.model, &dev)?;
-    let cfg_json = serde_json::to_value(config).map_err(|e| ModelError::BadConfig(e.to_string()))?;
+    let cfg_json =
+        serde_json::to_value(config).map_err(|e| ModelError::BadConfig(e.to_string()))?;
     let ckpt = Checkpoint {
         dir: out,
         weights: weights::DISCRIMINATOR_WEIGHTS,
@@ -212,7 +239,11 @@ pub fn train_discriminator(
     let mut state = ckpt.start(&cfg_json, &mut varmap, resume)?;
     let mut opt = optimizer(&varmap, tc)?;
     let alpha_max = tc.alpha_max_deg.to_radians();
-    let per_epoch = if tc.samples_per_epoch == 0 { p + h + f } else { tc.samples_per_epoch };
+    let per_epoch = if tc.samples_per_epoch == 0 {
+        p + h + f
+    } else {
+        tc.samples_per_epoch
+    };
     let steps_per_epoch = per_epoch.div_ceil(tc.batch_size);
     let total_steps = steps_per_epoch * tc.epochs;
 
@@ -220,7 +251,10 @@ pub fn train_discriminator(
     let val_items: Vec<(Conditioned, bool)> = (0..tc.validation_samples)
         .filter_map(|_| {
             let (slot, o, g, l) = val_pools.draw(&config.mix, &mut vrng)?;
-            Some((condition(set, o, slot, &val_views, &g, alpha_max, &mut vrng), l))
+            Some((
+                condition(set, o, slot, &val_views, &g, alpha_max, &mut vrng),
+                l,
+            ))
         })
         .collect();
 
@@ -238,25 +272,40 @@ pub fn train_discriminator(
             let items: Vec<(Conditioned, bool)> = (0..m)
                 .filter_map(|_| {
                     let (slot, o, g, l) = train_pools.draw(&config.mix, &mut rng)?;
-                    Some((condition(set, o, slot, &train_views, &g, alpha_max, &mut rng), l))
+                    Some((
+                        condition(set, o, slot, &train_views, &g, alpha_max, &mut rng),
+                        l,
+                    ))
                 })
                 .collect();
-            let loss = bce_with_logits(&logits(&net, &items, &train_views)?, &labels_tensor(&items)?)?;
+            let loss = bce_with_logits(
+                &logits(&net, &items, &train_views)?,
+                &labels_tensor(&items)?,
+            )?;
             opt.backward_step(&loss)?;
             let l = loss.to_scalar::<f32>()? as f64;
             sum += l * items.len() as f64;
             count += items.len();
             task.checkpoint(
                 0.05 + 0.95 * (step + 1) as f64 / total_steps as f64,
-                &format!("discriminator epoch {}/{} loss {l:.4}", epoch + 1, tc.epochs),
+                &format!(
+                    "discriminator epoch {}/{} loss {l:.4}",
+                    epoch + 1,
+                    tc.epochs
+                ),
             )?;
         }
         let mut vsum = 0.0;
         let mut scores = Vec::with_capacity(val_items.len());
         for chunk in val_items.chunks(tc.batch_size) {
             let lg = logits(&net, chunk, &val_views)?;
-            vsum += bce_with_logits(&lg, &labels_tensor(chunk)?)?.to_scalar::<f32>()? as f64 * chunk.len() as f64;
-            let probs: Vec<f32> = lg.to_vec1::<f32>()?.iter().map(|x| 1.0 / (1.0 + (-x).exp())).collect();
+            vsum += bce_with_logits(&lg, &labels_tensor(chunk)?)?.to_scalar::<f32>()? as f64
+                * chunk.len() as f64;
+            let probs: Vec<f32> = lg
+                .to_vec1::<f32>()?
+                .iter()
+                .map(|x| 1.0 / (1.0 + (-x).exp()))
+                .collect();
             scores.extend(probs);
         }
         let labels: Vec<bool> = val_items.iter().map(|(_, l)| *l).collect();

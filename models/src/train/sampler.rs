@@ -5,13 +5,13 @@ use std::path::Path;
 use candle_core::Tensor;
 use candle_nn::Optimizer;
 use rand::Rng;
-use rand_distr::StandardNormal;
 use rand::seq::SliceRandom;
+use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use super::common::{
-    Checkpoint, Clock, Conditioned, EpochRecord, TrainConfig, TrainReport, condition, cpu, names, optimizer,
-    prepare_views, set_lr,
+    Checkpoint, Clock, Conditioned, EpochRecord, TrainConfig, TrainReport, condition, cpu, names,
+    optimizer, prepare_views, set_lr,
 };
 use crate::conditioning::{PreparedCloud, control_point_targets, grasp_features};
 use crate::error::ModelError;
@@ -68,12 +68,21 @@ fn batch_loss<R: Rng>(
     let g = BatchGrouping::new(&net.config().backbone, &samples, &dev)?;
     let clouds: Vec<&[nalgebra::Point3<f32>]> = items.iter().map(|c| c.cloud.as_slice()).collect();
     let pos = g.positions(None, &BatchGrouping::clouds_tensor(&clouds, &dev)?)?;
-    let gf: Vec<f32> = items.iter().flat_map(|c| grasp_features(&c.grasp, scale)).collect();
+    let gf: Vec<f32> = items
+        .iter()
+        .flat_map(|c| grasp_features(&c.grasp, scale))
+        .collect();
     let gf = Tensor::from_vec(gf, (m, 7), &dev)?;
-    let alpha = Tensor::from_vec(items.iter().map(|c| c.alpha as f32).collect::<Vec<_>>(), (m, 1), &dev)?;
+    let alpha = Tensor::from_vec(
+        items.iter().map(|c| c.alpha as f32).collect::<Vec<_>>(),
+        (m, 1),
+        &dev,
+    )?;
     let (mu, logvar) = net.encode(&g, &pos, &gf, &alpha)?;
     // Reparameterisation: z = mu + sigma * eps.
-    let eps: Vec<f32> = (0..m * net.config().latent).map(|_| rng.sample(StandardNormal)).collect();
+    let eps: Vec<f32> = (0..m * net.config().latent)
+        .map(|_| rng.sample(StandardNormal))
+        .collect();
     let eps = Tensor::from_vec(eps, mu.shape(), &dev)?;
     let z = (&mu + (logvar.affine(0.5, 0.0)?.exp()? * eps)?)?;
     let d = net.decode(&g, &pos, &z, &alpha)?;
@@ -125,14 +134,17 @@ pub fn train_sampler(
     let train_pos = positives(set, &train_idx);
     let val_pos = positives(set, &val_idx);
     if train_pos.is_empty() {
-        return Err(ModelError::BadTrainingSet("the training objects have no successful grasps".into()));
+        return Err(ModelError::BadTrainingSet(
+            "the training objects have no successful grasps".into(),
+        ));
     }
     let train_views = prepare_views(set, &train_idx, &config.model.backbone, task)?;
     let val_views = prepare_views(set, &val_idx, &config.model.backbone, task)?;
 
     let dev = cpu();
     let (net, mut varmap) = build_cvae(&config.model, &dev)?;
-    let cfg_json = serde_json::to_value(config).map_err(|e| ModelError::BadConfig(e.to_string()))?;
+    let cfg_json =
+        serde_json::to_value(config).map_err(|e| ModelError::BadConfig(e.to_string()))?;
     let ckpt = Checkpoint {
         dir: out,
         weights: weights::SAMPLER_WEIGHTS,
@@ -142,7 +154,11 @@ pub fn train_sampler(
     let mut state = ckpt.start(&cfg_json, &mut varmap, resume)?;
     let mut opt = optimizer(&varmap, tc)?;
     let alpha_max = tc.alpha_max_deg.to_radians();
-    let per_epoch = if tc.samples_per_epoch == 0 { train_pos.len() } else { tc.samples_per_epoch };
+    let per_epoch = if tc.samples_per_epoch == 0 {
+        train_pos.len()
+    } else {
+        tc.samples_per_epoch
+    };
     let steps_per_epoch = per_epoch.div_ceil(tc.batch_size);
     let total_steps = steps_per_epoch * tc.epochs;
 
@@ -151,7 +167,15 @@ pub fn train_sampler(
     let val_items: Vec<Conditioned> = (0..tc.validation_samples.min(val_pos.len().max(1) * 4))
         .filter_map(|_| {
             let &(slot, o, gi) = val_pos.get(vrng.random_range(0..val_pos.len().max(1)))?;
-            Some(condition(set, o, slot, &val_views, &set.objects[o].grasps[gi], alpha_max, &mut vrng))
+            Some(condition(
+                set,
+                o,
+                slot,
+                &val_views,
+                &set.objects[o].grasps[gi],
+                alpha_max,
+                &mut vrng,
+            ))
         })
         .collect();
 
@@ -171,7 +195,15 @@ pub fn train_sampler(
                 .iter()
                 .map(|&k| {
                     let (slot, o, gi) = train_pos[k];
-                    condition(set, o, slot, &train_views, &set.objects[o].grasps[gi], alpha_max, &mut rng)
+                    condition(
+                        set,
+                        o,
+                        slot,
+                        &train_views,
+                        &set.objects[o].grasps[gi],
+                        alpha_max,
+                        &mut rng,
+                    )
                 })
                 .collect();
             let loss = batch_loss(&net, &items, &train_views, config.beta, &mut rng)?;
@@ -179,7 +211,13 @@ pub fn train_sampler(
             sum += loss.total.to_scalar::<f32>()? as f64 * batch.len() as f64;
             task.checkpoint(
                 0.05 + 0.95 * (step + 1) as f64 / total_steps as f64,
-                &format!("sampler epoch {}/{} loss {:.4} (rec {:.4})", epoch + 1, tc.epochs, loss.total.to_scalar::<f32>()?, loss.reconstruction),
+                &format!(
+                    "sampler epoch {}/{} loss {:.4} (rec {:.4})",
+                    epoch + 1,
+                    tc.epochs,
+                    loss.total.to_scalar::<f32>()?,
+                    loss.reconstruction
+                ),
             )?;
         }
         let mut vsum = 0.0;
@@ -199,7 +237,12 @@ pub fn train_sampler(
         };
         task.progress(
             0.05 + 0.95 * ((epoch + 1) * steps_per_epoch) as f64 / total_steps as f64,
-            &format!("sampler epoch {} train {:.4} val {:.4}", epoch + 1, record.train_loss, record.validation_loss),
+            &format!(
+                "sampler epoch {} train {:.4} val {:.4}",
+                epoch + 1,
+                record.train_loss,
+                record.validation_loss
+            ),
         );
         state.history.push(record);
         state.epochs_done = epoch + 1;

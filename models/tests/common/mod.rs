@@ -1,7 +1,9 @@
 //! Shared fixtures: a box-shaped cloud, top-down grasps on it, tiny network configs.
 #![allow(dead_code)]
 
-use capgrasp_models::nets::{CvaeConfig, DiscriminatorConfig, PointNet2Config, SetAbstractionConfig};
+use capgrasp_models::nets::{
+    CvaeConfig, DiscriminatorConfig, PointNet2Config, SetAbstractionConfig,
+};
 use capgrasp_models::{Grasp, TrainingObject, TrainingSet, View};
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -54,7 +56,11 @@ pub fn box_cloud(centre: Vector3<f32>, n: usize, seed: u64) -> Vec<Point3<f32>> 
                 rng.random_range(-h.z..h.z),
             );
             let axis = rng.random_range(0..3);
-            p[axis] = if rng.random::<bool>() { h[axis] } else { -h[axis] };
+            p[axis] = if rng.random::<bool>() {
+                h[axis]
+            } else {
+                -h[axis]
+            };
             Point3::from(p + centre)
         })
         .collect()
@@ -63,8 +69,9 @@ pub fn box_cloud(centre: Vector3<f32>, n: usize, seed: u64) -> Vec<Point3<f32>> 
 /// A grasp approaching along `approach` whose finger centre is at `centre`, rolled by `roll`.
 pub fn grasp_towards(approach: Vector3<f64>, centre: Vector3<f64>, roll: f64) -> Grasp {
     let a = approach.normalize();
-    let r = UnitQuaternion::rotation_between(&Vector3::z(), &a)
-        .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+    let r = UnitQuaternion::rotation_between(&Vector3::z(), &a).unwrap_or_else(|| {
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+    });
     let rot = r * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll);
     let c_local = capgrasp_models::refine::grasp_centre_local();
     Grasp::new(rot, centre - rot * c_local)
@@ -77,9 +84,17 @@ pub fn box_object(name: &str, seed: u64) -> TrainingObject {
     let mut success = Vec::new();
     for i in 0..8 {
         let roll = i as f64 * 0.4;
-        grasps.push(grasp_towards(-Vector3::z(), Vector3::new(0.0, 0.0, 0.03), roll));
+        grasps.push(grasp_towards(
+            -Vector3::z(),
+            Vector3::new(0.0, 0.0, 0.03),
+            roll,
+        ));
         success.push(true);
-        grasps.push(grasp_towards(Vector3::new(1.0, 0.0, 0.2), Vector3::new(0.08, 0.0, 0.0), roll));
+        grasps.push(grasp_towards(
+            Vector3::new(1.0, 0.0, 0.2),
+            Vector3::new(0.08, 0.0, 0.0),
+            roll,
+        ));
         success.push(false);
     }
     TrainingObject {
@@ -96,7 +111,9 @@ pub fn box_object(name: &str, seed: u64) -> TrainingObject {
 
 pub fn box_set(objects: usize) -> TrainingSet {
     TrainingSet {
-        objects: (0..objects).map(|i| box_object(&format!("box{i}"), i as u64)).collect(),
+        objects: (0..objects)
+            .map(|i| box_object(&format!("box{i}"), i as u64))
+            .collect(),
         recipe: serde_json::json!({"generator": "tests/common box_set"}),
     }
 }
