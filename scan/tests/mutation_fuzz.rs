@@ -65,6 +65,8 @@ enum Mutation {
     Remove(usize),
     /// Replace the n-th run of digits with another number.
     Number(usize, u64),
+    /// Copy line `from` to before line `to` (duplicated header lines and elements).
+    CopyLine(usize, usize),
 }
 
 fn mutation() -> impl Strategy<Value = Mutation> {
@@ -84,6 +86,7 @@ fn mutation() -> impl Strategy<Value = Mutation> {
             ]
         )
             .prop_map(|(n, v)| Mutation::Number(n, v)),
+        (0usize..30, 0usize..30).prop_map(|(a, b)| Mutation::CopyLine(a, b)),
     ]
 }
 
@@ -112,6 +115,15 @@ fn apply(bytes: &mut Vec<u8>, m: &Mutation) {
             }
             if let Some(r) = runs.get(n % runs.len().max(1)).cloned() {
                 bytes.splice(r, v.to_string().into_bytes());
+            }
+        }
+        Mutation::CopyLine(from, to) => {
+            let mut lines: Vec<Vec<u8>> =
+                bytes.split(|&b| b == b'\n').map(<[u8]>::to_vec).collect();
+            if let Some(line) = lines.get(from % lines.len()).cloned() {
+                let at = to % lines.len();
+                lines.insert(at, line);
+                *bytes = lines.join(&b'\n');
             }
         }
         _ => {}

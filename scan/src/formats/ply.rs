@@ -173,6 +173,10 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ScanError> {
                 let count = count
                     .parse::<u64>()
                     .map_err(|_| bad("the element count is not a non-negative integer"))?;
+                // Which one would hold the geometry is ambiguous.
+                if matches!(*name, "vertex" | "face") && elements.iter().any(|e| e.name == *name) {
+                    return Err(bad("a second element of this name"));
+                }
                 elements.push(Element {
                     name: name.to_string(),
                     count,
