@@ -3,6 +3,7 @@
 //! kept ratio).
 
 pub mod antipodal;
+pub mod benchmark;
 pub mod capgrasp;
 pub mod coverage;
 pub mod curve;
@@ -12,6 +13,6 @@ pub mod sectors;
 
 pub use coverage::{CoverageRule, kept_ratio};
 pub use curve::{CurvePoint, SuccessCoverageCurve};
-pub use method::{Method, MethodError, ObjectInput, SampleRequest};
+pub use method::{Method, MethodError, ObjectInput, SampleRequest, TriangleMesh};
 pub use registry::Registry;
 pub use sectors::{SECTOR_COUNT, Sector, sector_of, sectors};

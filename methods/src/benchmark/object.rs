@@ -1,0 +1,144 @@
+//! A benchmark object: the mesh the simulator grasps, the cloud the samplers see, and
+//! the successful ground-truth grasps coverage is measured against.
+
+use std::path::Path;
+
+use capgrasp_dataset::format::{Dataset, Split};
+use capgrasp_models::Grasp;
+use nalgebra::{Isometry3, Point3};
+
+use crate::method::ObjectInput;
+use crate::sectors::{SECTOR_COUNT, sector_of};
+
+use super::error::BenchError;
+
+/// One object, with two frames: the object frame (mesh, simulator) and the sampling
+/// frame (the cloud, the sectors, the cones, generated and ground-truth grasps for
+/// coverage). For dataset objects the sampling frame is the first rendered view's
+/// centred camera frame, so sectors are about the camera's up (+y) as in the paper.
+pub struct BenchObject {
+    pub name: String,
+    pub mesh: capgrasp_sim::ObjectMesh,
+    /// Sampling frame from object frame.
+    pub sample_from_object: Isometry3<f64>,
+    /// What the samplers see, sampling frame.
+    pub input: ObjectInput,
+    /// Successful ground-truth grasps, sampling frame.
+    pub ground_truth: Vec<Grasp>,
+    /// Indices into `ground_truth` of the grasps whose approach is in each sector.
+    ground_truth_by_sector: Vec<Vec<u32>>,
+}
+
+impl BenchObject {
+    /// `ground_truth` must be in the sampling frame. Normals for the cloud are estimated
+    /// once here when not given, so methods that need them do not redo it per unit.
+    pub fn new(
+        name: impl Into<String>,
+        mesh: capgrasp_sim::ObjectMesh,
+        sample_from_object: Isometry3<f64>,
+        mut input: ObjectInput,
+        ground_truth: Vec<Grasp>,
+    ) -> Result<Self, BenchError> {
+        let name = name.into();
+        if name.is_empty() {
+            return Err(BenchError::BadInput("an object needs a name".into()));
+        }
+        if input.cloud.is_empty() {
+            return Err(BenchError::BadInput(format!(
+                "object {name} has an empty cloud"
+            )));
+        }
+        if let Some(n) = &input.normals
+            && n.len() != input.cloud.len()
+        {
+            return Err(BenchError::BadInput(format!(
+                "object {name}: {} points but {} normals",
+                input.cloud.len(),
+                n.len()
+            )));
+        }
+        if input.normals.is_none() {
+            input.normals = Some(crate::antipodal::estimate_normals(&input.cloud, 16));
+        }
+        let mut ground_truth_by_sector = vec![Vec::new(); SECTOR_COUNT];
+        for (i, g) in ground_truth.iter().enumerate() {
+            if !g.is_finite() {
+                return Err(BenchError::BadInput(format!(
+                    "object {name}: ground-truth grasp {i} has non-finite numbers"
+                )));
+            }
+            ground_truth_by_sector[sector_of(&g.approach())].push(i as u32);
+        }
+        Ok(Self {
+            name,
+            mesh,
+            sample_from_object,
+            input,
+            ground_truth,
+            ground_truth_by_sector,
+        })
+    }
+
+    /// Indices into [`Self::ground_truth`] of the grasps in `sector`.
+    pub fn ground_truth_in(&self, sector: usize) -> &[u32] {
+        &self.ground_truth_by_sector[sector]
+    }
+}
+
+/// The held-out objects of a dataset folder (manifest order), at most `max_objects`.
+/// Each contributes its first view as the cloud and its successful labelled grasps as
+/// ground truth. Objects whose file is not written yet are skipped.
+pub fn load_held_out(
+    dir: &Path,
+    max_objects: Option<usize>,
+) -> Result<Vec<BenchObject>, BenchError> {
+    let dataset = Dataset::open(dir).map_err(|e| BenchError::BadInput(e.to_string()))?;
+    let entries: Vec<_> = dataset
+        .completed()
+        .filter(|e| e.split == Split::HeldOut)
+        .take(max_objects.unwrap_or(usize::MAX))
+        .collect();
+    if entries.is_empty() {
+        return Err(BenchError::BadInput(format!(
+            "{} has no held-out objects (with a written object file)",
+            dir.display()
+        )));
+    }
+    entries
+        .into_iter()
+        .map(|entry| {
+            let data = dataset
+                .object(entry)
+                .map_err(|e| BenchError::BadInput(e.to_string()))?;
+            let view = data.views.first().ok_or_else(|| {
+                BenchError::BadInput(format!("object {} has no rendered view", entry.name))
+            })?;
+            let (mut vertices, mut triangles) = (Vec::new(), Vec::new());
+            for part in &data.parts {
+                let base = vertices.len() as u32;
+                vertices.extend(part.vertices.iter().map(|v| Point3::from(v.coords.cast())));
+                triangles.extend(part.triangles.iter().map(|t| t.map(|i| i + base)));
+            }
+            let mesh = capgrasp_sim::ObjectMesh::new(vertices, triangles)
+                .map_err(|e| BenchError::BadInput(format!("object {}: {e}", entry.name)))?;
+            let frame = view.view_from_obj();
+            let ground_truth = data
+                .grasps
+                .iter()
+                .filter(|g| g.success)
+                .map(|g| g.grasp.transformed_by(&frame))
+                .collect();
+            BenchObject::new(
+                entry.name.clone(),
+                mesh,
+                frame,
+                ObjectInput {
+                    cloud: view.cloud.clone(),
+                    normals: None,
+                    mesh: None,
+                },
+                ground_truth,
+            )
+        })
+        .collect()
+}
