@@ -9,6 +9,9 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use capgrasp_models::task::Task;
+use sqlx::SqlitePool;
+
+use crate::kind::JobFailure;
 
 use crate::record::JobId;
 
@@ -24,27 +27,58 @@ pub(crate) struct RunState {
     pub(crate) lost: AtomicBool,
 }
 
+/// The database and runtime a handler may use to read its inputs.
+#[derive(Debug, Clone)]
+pub(crate) struct Io {
+    pub(crate) db: SqlitePool,
+    pub(crate) runtime: tokio::runtime::Handle,
+}
+
 /// The running job, handed to [`crate::JobKind::run`].
 #[derive(Debug)]
 pub struct JobContext {
     job_id: JobId,
     attempt: u32,
     pub(crate) state: std::sync::Arc<RunState>,
+    io: Option<Io>,
 }
 
 impl JobContext {
-    pub(crate) fn new(job_id: JobId, attempt: u32, state: std::sync::Arc<RunState>) -> Self {
+    pub(crate) fn new(
+        job_id: JobId,
+        attempt: u32,
+        state: std::sync::Arc<RunState>,
+        io: Option<Io>,
+    ) -> Self {
         Self {
             job_id,
             attempt,
             state,
+            io,
         }
     }
 
     /// A context not attached to any queue (for calling a kind's handler directly in tests
-    /// or from the CLI): progress goes nowhere and it is never cancelled.
-    pub fn detached(job_id: JobId) -> Self {
-        Self::new(job_id, 1, Default::default())
+    /// or from the CLI): progress goes nowhere and it is never cancelled. With `db`, the
+    /// handler can read its inputs (call it off the async threads, e.g. in `spawn_blocking`).
+    pub fn detached(job_id: JobId, db: Option<(SqlitePool, tokio::runtime::Handle)>) -> Self {
+        let io = db.map(|(db, runtime)| Io { db, runtime });
+        Self::new(job_id, 1, Default::default(), io)
+    }
+
+    /// Run a database read from the handler's blocking thread, e.g.
+    /// `ctx.read(|db| async move { grasps_of(&db, id).await })`. Reads only: results are
+    /// written in [`crate::JobKind::commit`], inside the completion transaction.
+    pub fn read<T, E, F, Fut>(&self, f: F) -> Result<T, JobFailure>
+    where
+        F: FnOnce(SqlitePool) -> Fut,
+        Fut: std::future::Future<Output = Result<T, E>>,
+        E: Into<JobFailure>,
+    {
+        let io = self.io.as_ref().ok_or_else(|| {
+            JobFailure::permanent("this job needs the database, but runs without one")
+        })?;
+        io.runtime.block_on(f(io.db.clone())).map_err(Into::into)
     }
 
     pub fn job_id(&self) -> JobId {

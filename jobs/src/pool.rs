@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use tokio::sync::{Semaphore, watch};
 use tokio::task::JoinSet;
 
-use crate::context::{JobContext, RunState};
+use crate::context::{Io, JobContext, RunState};
 use crate::error::JobError;
 use crate::kind::JobFailure;
 use crate::queue::{Finish, Lease, LeaseState, Queue};
@@ -254,7 +254,16 @@ async fn run_job(
     state
         .cancel_requested
         .store(job.cancel_requested, Ordering::Relaxed);
-    let ctx = Arc::new(JobContext::new(job.id, job.attempts, state.clone()));
+    let io = Io {
+        db: queue.pool().clone(),
+        runtime: tokio::runtime::Handle::current(),
+    };
+    let ctx = Arc::new(JobContext::new(
+        job.id,
+        job.attempts,
+        state.clone(),
+        Some(io),
+    ));
     let handler = {
         let kind = kind.clone();
         let ctx = ctx.clone();

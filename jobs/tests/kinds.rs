@@ -1,0 +1,243 @@
+//! The product kinds end to end: an uploaded mesh object, `sample` (antipodal, in-cone)
+//! storing a grasp set in its completion transaction, then `evaluate` over that set.
+
+mod common;
+
+use std::time::Duration;
+
+use serde_json::json;
+
+use capgrasp_jobs::{
+    JobError, JobStatus, NewJob, Queue, WorkerConfig, WorkerPool, product_registry,
+};
+use capgrasp_store::objects::{BoundingBox, NewObject, insert_object};
+use capgrasp_store::{BlobStore, grasp_sets, projects, users};
+use common::*;
+
+/// A closed, outward-oriented box mesh (metres) as OBJ text.
+fn box_obj(hx: f64, hy: f64, hz: f64) -> String {
+    let mut s = String::new();
+    for i in 0..8 {
+        let x = if i & 1 == 0 { -hx } else { hx };
+        let y = if i & 2 == 0 { -hy } else { hy };
+        let z = if i & 4 == 0 { -hz } else { hz };
+        s.push_str(&format!("v {x} {y} {z}\n"));
+    }
+    // Counter-clockwise seen from outside.
+    let faces = [
+        [1, 3, 4, 2], // -z (1-based corner ids: bit 0 of id-1 is x, bit 1 y, bit 2 z)
+        [5, 6, 8, 7], // +z
+        [1, 2, 6, 5], // -y
+        [3, 7, 8, 4], // +y
+        [1, 5, 7, 3], // -x
+        [2, 4, 8, 6], // +x
+    ];
+    for [a, b, c, d] in faces {
+        s.push_str(&format!("f {a} {b} {c}\nf {a} {c} {d}\n"));
+    }
+    s
+}
+
+struct World {
+    _dir: tempfile::TempDir,
+    queue: Queue,
+    project_id: i64,
+    user_id: i64,
+    object_id: i64,
+}
+
+async fn world() -> World {
+    let (dir, url) = temp_db();
+    let blobs = BlobStore::open(dir.path().join("blobs")).unwrap();
+    let queue = Queue::connect(&url, product_registry(blobs.clone()), fast_config())
+        .await
+        .unwrap();
+    let db = queue.pool();
+    let user = users::create_user(db, "alice", None, false).await.unwrap();
+    let project = projects::create_project(db, "grasping", "", user.id)
+        .await
+        .unwrap();
+    let (hx, hy, hz) = (0.02, 0.025, 0.04);
+    let obj = box_obj(hx, hy, hz);
+    let blob = blobs.put(obj.as_bytes()).await.unwrap();
+    let object = insert_object(
+        db,
+        &NewObject {
+            project_id: project.id,
+            name: "box".into(),
+            format: "obj".into(),
+            sha256: blob.sha256,
+            size_bytes: blob.size as i64,
+            scale: 1.0,
+            point_count: 8,
+            triangle_count: 12,
+            bbox: BoundingBox {
+                min: [-hx, -hy, -hz],
+                max: [hx, hy, hz],
+            },
+            created_by: Some(user.id),
+            cloud: vec![[0.0, 0.0, 0.0]],
+        },
+    )
+    .await
+    .unwrap();
+    World {
+        _dir: dir,
+        queue,
+        project_id: project.id,
+        user_id: user.id,
+        object_id: object.id,
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sample_then_evaluate_store_their_results_with_the_job() {
+    let w = world().await;
+    let pool = WorkerPool::start(
+        w.queue.clone(),
+        WorkerConfig {
+            concurrency: 2,
+            ..WorkerConfig::default()
+        },
+    )
+    .unwrap();
+    let sample = w
+        .queue
+        .enqueue(
+            NewJob::new(
+                "sample",
+                json!({
+                    "object_id": w.object_id,
+                    "constraint": { "axis": [0.0, 0.0, -1.0], "half_angle_deg": 30.0 },
+                    "method": "antipodal",
+                    "n": 24,
+                    "seed": 7
+                }),
+            )
+            .project(w.project_id.to_string())
+            .created_by(w.user_id.to_string()),
+        )
+        .await
+        .unwrap();
+    let done = wait_terminal(&w.queue, sample.id, Duration::from_secs(60)).await;
+    assert_eq!(done.status, JobStatus::Succeeded, "{done:#?}");
+    let result = done.result.unwrap();
+    let set_id = result["grasp_set_id"].as_i64().unwrap();
+    let set = grasp_sets::get_grasp_set(w.queue.pool(), set_id)
+        .await
+        .unwrap();
+    assert_eq!(set.job_id.as_deref(), Some(sample.id.to_string().as_str()));
+    assert_eq!(set.object_id, w.object_id);
+    assert!(!set.partial);
+    let grasps = grasp_sets::grasps_of(w.queue.pool(), set_id).await.unwrap();
+    assert!(
+        grasps.len() >= 12 && grasps.len() <= 24,
+        "{} grasps",
+        grasps.len()
+    );
+    assert_eq!(result["grasps"].as_u64(), Some(grasps.len() as u64));
+    for g in &grasps {
+        assert_eq!(g.in_cone, Some(true));
+        assert!(g.cone_angle_deg.unwrap() <= 30.0 + 1e-9);
+        assert!(g.score.is_some());
+    }
+
+    let eval = w
+        .queue
+        .enqueue(
+            NewJob::new(
+                "evaluate",
+                json!({ "grasp_set_id": set_id, "stage": "analytic" }),
+            )
+            .project(w.project_id.to_string()),
+        )
+        .await
+        .unwrap();
+    let done = wait_terminal(&w.queue, eval.id, Duration::from_secs(60)).await;
+    assert_eq!(done.status, JobStatus::Succeeded, "{done:#?}");
+    let result = done.result.unwrap();
+    assert_eq!(result["evaluated"].as_u64(), Some(grasps.len() as u64));
+    let grasps = grasp_sets::grasps_of(w.queue.pool(), set_id).await.unwrap();
+    assert!(grasps.iter().all(|g| g.sim_outcome.is_some()));
+    let successes = grasps
+        .iter()
+        .filter(|g| g.sim_outcome.as_ref().unwrap()["success"] == json!(true))
+        .count();
+    assert_eq!(result["succeeded"].as_u64(), Some(successes as u64));
+    // Antipodal, collision-filtered grasps on a box close on parallel faces.
+    assert!(
+        successes * 2 >= grasps.len(),
+        "{successes}/{} analytic successes",
+        grasps.len()
+    );
+    pool.shutdown(Duration::from_secs(5)).await;
+}
+
+#[tokio::test]
+async fn product_kinds_reject_bad_payloads_at_enqueue() {
+    let w = world().await;
+    let cone = json!({ "axis": [0.0, 0.0, 1.0], "half_angle_deg": 30.0 });
+    let bad = [
+        (
+            "sample",
+            json!({ "object_id": w.object_id, "constraint": cone, "method": "capgrasp-cr", "n": 10 }),
+        ),
+        (
+            "sample",
+            json!({ "object_id": w.object_id, "constraint": cone, "method": "antipodal", "n": 0 }),
+        ),
+        (
+            "sample",
+            json!({ "object_id": w.object_id, "method": "antipodal", "n": 5 }),
+        ),
+        (
+            "sample",
+            json!({ "object_id": w.object_id, "constraint": cone, "constraint_id": 1, "method": "antipodal", "n": 5 }),
+        ),
+        (
+            "sample",
+            json!({ "object_id": w.object_id, "constraint": { "axis": [0, 0, 0], "half_angle_deg": 30 }, "method": "antipodal", "n": 5 }),
+        ),
+        (
+            "sample",
+            json!({ "object_id": w.object_id, "constraint": { "axis": [0, 0, 1], "half_angle_deg": 300 }, "method": "antipodal", "n": 5 }),
+        ),
+        ("evaluate", json!({ "grasp_set_id": "seven" })),
+        ("evaluate", json!({ "grasp_set_id": 1, "stage": "magic" })),
+    ];
+    for (kind, payload) in bad {
+        let err = w
+            .queue
+            .enqueue(NewJob::new(kind, payload.clone()))
+            .await
+            .unwrap_err();
+        assert!(
+            matches!(err, JobError::InvalidPayload { .. }),
+            "{kind} {payload}: {err}"
+        );
+    }
+    assert!(w.queue.counts().await.unwrap().is_empty());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn evaluating_a_missing_grasp_set_fails_once_with_a_clear_error() {
+    let w = world().await;
+    let pool = WorkerPool::start(
+        w.queue.clone(),
+        WorkerConfig {
+            concurrency: 1,
+            ..WorkerConfig::default()
+        },
+    )
+    .unwrap();
+    let job = w
+        .queue
+        .enqueue(NewJob::new("evaluate", json!({ "grasp_set_id": 4242 })))
+        .await
+        .unwrap();
+    let done = wait_terminal(&w.queue, job.id, Duration::from_secs(20)).await;
+    assert_eq!(done.status, JobStatus::Failed);
+    assert_eq!(done.attempts, 1, "a missing input is not retried");
+    assert!(done.last_error.unwrap().contains("not found"));
+    pool.shutdown(Duration::from_secs(2)).await;
+}
