@@ -1,28 +1,33 @@
 //! `antipodal`: a non-learning geometric sampler in the spirit of GPD.
 //!
-//! 1. Normals: the scan's own, or estimated by PCA over the 16 nearest neighbours and
-//!    oriented away from the centroid.
-//! 2. Antipodal pairs on the cloud (the dataset crate's candidate generator) fix the
-//!    closing axis and the point between the pads.
+//! 1. Surface: the mesh when the object is a closed mesh (exact opposite contacts by ray
+//!    casting), else the cloud with its normals, or with normals estimated by PCA over
+//!    the 16 nearest neighbours and oriented away from the centroid.
+//! 2. Antipodal pairs (the dataset crate's candidate generator) fix the closing axis and
+//!    the point between the pads.
 //! 3. Hand search: the roll about the closing axis is drawn only among rolls whose
-//!    approach lies in the cone (none exist when the axis is too close to the closing
-//!    axis; such pairs are skipped), so every returned grasp is in the cone.
-//! 4. Collision and closing checks against the cloud: no point inside the palm or the
-//!    open fingers, enough points between the pads. The score is how much of the
-//!    object lies between the pads: 1 - exp(-points / 16).
+//!    approach lies in the cone (pairs whose closing axis is too close to the cone axis
+//!    have none and are skipped), so every returned grasp is in the cone.
+//! 4. Collision and closing checks. Meshes: the simulator's analytic stage; colliding
+//!    hands and hands closing on nothing are dropped, the score is its robust friction
+//!    margin. Clouds: no point inside the palm or the open fingers and enough points
+//!    between the pads; the score is how much of the object lies between the pads,
+//!    1 - exp(-points / 16).
 
 use std::time::Instant;
 
-use capgrasp_dataset::antipodal::{AntipodalConfig, CloudSurface, antipodal_grasps_with};
+use capgrasp_dataset::antipodal::{AntipodalConfig, CloudSurface, Surface, antipodal_grasps_with};
+use capgrasp_dataset::{Mesh, ObjectMesh as SolidSurface};
 use capgrasp_models::gripper::BoxShape;
 use capgrasp_models::sampler::{SampleOutput, ScoredGrasp};
-use capgrasp_models::task::Task;
+use capgrasp_models::task::{Subtask, Task};
 use capgrasp_models::{Cone, Grasp, Gripper};
+use capgrasp_sim::{EvalConfig, Stage, Verdict};
 use nalgebra::{Matrix3, Point3, Rotation3, Unit, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::method::{Method, MethodError, ObjectInput, SampleRequest};
+use crate::method::{Method, MethodError, ObjectInput, SampleRequest, TriangleMesh};
 
 /// Clouds are reduced to this many points (FPS) before the O(n^2) steps.
 const MAX_POINTS: usize = 2048;
@@ -33,6 +38,8 @@ const MIN_POINTS_BETWEEN_PADS: usize = 3;
 const ROLLS_PER_PAIR: usize = 3;
 /// Candidate rounds before returning what was found.
 const MAX_ROUNDS: usize = 12;
+/// In-cone candidates gathered per requested grasp before the collision checks.
+const CANDIDATES_PER_GRASP: usize = 3;
 
 pub struct Antipodal {
     gripper: Gripper,
@@ -65,28 +72,30 @@ impl Method for Antipodal {
     ) -> Result<SampleOutput, MethodError> {
         let start = Instant::now();
         request.validate(object)?;
-        task.checkpoint(0.0, "estimating normals")?;
+        task.checkpoint(0.0, "preparing the surface")?;
         let keep = capgrasp_scan::farthest_point_sample(&object.cloud, MAX_POINTS, request.seed);
         let cloud: Vec<Point3<f32>> = keep.iter().map(|&i| object.cloud[i]).collect();
-        let normals = match &object.normals {
-            Some(n) => keep.iter().map(|&i| n[i]).collect(),
-            None => estimate_normals(&cloud, NORMAL_NEIGHBOURS),
+        let solid = object.mesh.as_ref().and_then(solid_surface);
+        let surface: Box<dyn Surface> = match solid {
+            Some(solid) => Box::new(solid),
+            None => {
+                let normals = match &object.normals {
+                    Some(n) => keep.iter().map(|&i| n[i]).collect(),
+                    None => estimate_normals(&cloud, NORMAL_NEIGHBOURS),
+                };
+                Box::new(CloudSurface::new(cloud.clone(), normals).map_err(MethodError::BadInput)?)
+            }
         };
-        let surface = CloudSurface::new(cloud.clone(), normals).map_err(MethodError::BadInput)?;
-        let hand = CloudHand::new(&self.gripper);
         let mut rng = ChaCha8Rng::seed_from_u64(request.seed);
-        let mut found: Vec<ScoredGrasp> = Vec::new();
+        let wanted = CANDIDATES_PER_GRASP * request.n;
+        let mut candidates: Vec<Grasp> = Vec::new();
         for round in 0..MAX_ROUNDS {
             task.checkpoint(
-                round as f64 / MAX_ROUNDS as f64,
-                &format!(
-                    "hand search: {} of {} grasps",
-                    found.len().min(request.n),
-                    request.n
-                ),
+                0.5 * round as f64 / MAX_ROUNDS as f64,
+                &format!("hand search: {} of {wanted} candidates", candidates.len()),
             )?;
             let pairs = antipodal_grasps_with(
-                &surface,
+                surface.as_ref(),
                 &self.gripper,
                 request.n.max(32),
                 rng.random(),
@@ -101,20 +110,26 @@ impl Method for Antipodal {
                     (centre - Point3::from(pair.grasp.position)).dot(&pair.grasp.approach());
                 let axis = pair.grasp.closing_axis();
                 for _ in 0..ROLLS_PER_PAIR {
-                    let Some(grasp) =
-                        roll_into_cone(&axis, &centre, depth, &request.cone, &mut rng)
-                    else {
-                        break;
-                    };
-                    if let Some(between) = hand.check(&grasp, &cloud) {
-                        found.push(scored(grasp, between, &request.cone));
+                    match roll_into_cone(&axis, &centre, depth, &request.cone, &mut rng) {
+                        Some(g) => candidates.push(g),
+                        None => break,
                     }
                 }
             }
-            if found.len() >= 2 * request.n {
+            if candidates.len() >= wanted {
                 break;
             }
         }
+        let checks = Subtask::new(task, 0.5, 0.95);
+        let mut found = match &object.mesh {
+            Some(mesh) => self.check_on_mesh(mesh, &candidates, request, &checks)?,
+            None => check_on_cloud(
+                &CloudHand::new(&self.gripper),
+                &cloud,
+                &candidates,
+                &request.cone,
+            ),
+        };
         found.sort_by(|a, b| b.score.total_cmp(&a.score));
         found.truncate(request.n);
         task.checkpoint(1.0, &format!("{} grasps", found.len()))?;
@@ -131,13 +146,73 @@ impl Method for Antipodal {
     }
 }
 
-fn scored(grasp: Grasp, between: usize, cone: &Cone) -> ScoredGrasp {
-    let angle = cone.angle_to(&grasp.approach());
+impl Antipodal {
+    /// The simulator's analytic stage: drop colliding hands and hands closing on
+    /// nothing, score by the robust friction margin.
+    fn check_on_mesh(
+        &self,
+        mesh: &TriangleMesh,
+        candidates: &[Grasp],
+        request: &SampleRequest,
+        task: &dyn Task,
+    ) -> Result<Vec<ScoredGrasp>, MethodError> {
+        let vertices = mesh.vertices.iter().map(|p| p.cast::<f64>()).collect();
+        let object =
+            capgrasp_sim::ObjectMesh::new(vertices, mesh.triangles.clone()).map_err(|e| {
+                MethodError::BadInput(format!("the object mesh cannot be simulated: {e}"))
+            })?;
+        let config = EvalConfig {
+            stage: Stage::Analytic,
+            seed: request.seed,
+            ..EvalConfig::default()
+        };
+        let outcomes = capgrasp_sim::evaluate(&object, candidates, &config, task)?;
+        Ok(candidates
+            .iter()
+            .zip(outcomes)
+            .filter(|(_, o)| {
+                !matches!(
+                    o.verdict,
+                    Verdict::Collision | Verdict::Empty | Verdict::Invalid
+                )
+            })
+            .map(|(g, o)| scored(*g, o.quality as f32, &request.cone))
+            .collect())
+    }
+}
+
+/// The mesh as a solid for exact opposite contacts; `None` when it is not closed.
+fn solid_surface(mesh: &TriangleMesh) -> Option<SolidSurface> {
+    let m = Mesh::new(mesh.vertices.clone(), mesh.triangles.clone()).ok()?;
+    m.check_closed_oriented().ok()?;
+    SolidSurface::from_parts(vec![m]).ok()
+}
+
+fn check_on_cloud(
+    hand: &CloudHand,
+    cloud: &[Point3<f32>],
+    candidates: &[Grasp],
+    cone: &Cone,
+) -> Vec<ScoredGrasp> {
+    candidates
+        .iter()
+        .filter_map(|g| {
+            let between = hand.check(g, cloud)?;
+            Some(scored(
+                *g,
+                (1.0 - (-(between as f64) / 16.0).exp()) as f32,
+                cone,
+            ))
+        })
+        .collect()
+}
+
+fn scored(grasp: Grasp, score: f32, cone: &Cone) -> ScoredGrasp {
     ScoredGrasp {
         grasp,
-        score: (1.0 - (-(between as f64) / 16.0).exp()) as f32,
+        score,
         in_cone: cone.contains(&grasp.approach()),
-        cone_angle_deg: angle.to_degrees(),
+        cone_angle_deg: cone.angle_to(&grasp.approach()).to_degrees(),
     }
 }
 
@@ -326,7 +401,7 @@ mod tests {
         let cone = Cone::from_degrees(Vector3::new(0.0, 0.0, -1.0), 30.0).unwrap();
         let object = ObjectInput {
             cloud: box_cloud(),
-            normals: None,
+            ..Default::default()
         };
         let out = Antipodal::default()
             .sample(
@@ -368,12 +443,87 @@ mod tests {
         );
     }
 
+    /// A closed 4 x 4 x 6 cm box mesh (outward-facing triangles).
+    fn box_mesh() -> TriangleMesh {
+        let (hx, hy, hz) = (0.02f32, 0.02f32, 0.03f32);
+        let vertices = (0..8)
+            .map(|i| {
+                Point3::new(
+                    if i & 1 == 0 { -hx } else { hx },
+                    if i & 2 == 0 { -hy } else { hy },
+                    if i & 4 == 0 { -hz } else { hz },
+                )
+            })
+            .collect();
+        let triangles = vec![
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
+        ];
+        TriangleMesh {
+            vertices,
+            triangles,
+        }
+    }
+
+    #[test]
+    fn mesh_objects_are_checked_by_the_simulator() {
+        let cone = Cone::from_degrees(Vector3::new(0.0, 0.0, -1.0), 45.0).unwrap();
+        let mesh = box_mesh();
+        let (cloud, normals) =
+            capgrasp_scan::sample_surface(&mesh.vertices, &mesh.triangles, 1024, 5);
+        let object = ObjectInput {
+            cloud,
+            normals: Some(normals),
+            mesh: Some(mesh.clone()),
+        };
+        let out = Antipodal::default()
+            .sample(
+                &object,
+                &SampleRequest {
+                    cone,
+                    n: 10,
+                    seed: 2,
+                },
+                &Silent,
+            )
+            .unwrap();
+        assert!(!out.grasps.is_empty());
+        let sim_mesh = capgrasp_sim::ObjectMesh::new(
+            mesh.vertices.iter().map(|p| p.cast()).collect(),
+            mesh.triangles,
+        )
+        .unwrap();
+        let grasps: Vec<Grasp> = out.grasps.iter().map(|g| g.grasp).collect();
+        let config = EvalConfig {
+            stage: Stage::Analytic,
+            ..EvalConfig::default()
+        };
+        for (g, o) in out
+            .grasps
+            .iter()
+            .zip(capgrasp_sim::evaluate(&sim_mesh, &grasps, &config, &Silent).unwrap())
+        {
+            assert!(cone.contains(&g.grasp.approach()));
+            assert!(!o.collided(), "{o:?}");
+        }
+    }
+
     #[test]
     fn narrow_cone_results_respect_it() {
         let cone = Cone::from_degrees(Vector3::x(), 2.0).unwrap();
         let object = ObjectInput {
             cloud: box_cloud(),
-            normals: None,
+            ..Default::default()
         };
         let out = Antipodal::default()
             .sample(

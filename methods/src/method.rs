@@ -13,6 +13,34 @@ pub struct ObjectInput {
     pub cloud: Vec<Point3<f32>>,
     /// Outward normals, one per cloud point, when known (meshes, scans with normals).
     pub normals: Option<Vec<Vector3<f32>>>,
+    /// The triangle mesh, when the object is one: geometric methods sample its surface
+    /// and check collisions against it.
+    pub mesh: Option<TriangleMesh>,
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct TriangleMesh {
+    pub vertices: Vec<Point3<f32>>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// Points of the cloud a method sees when the object is a mesh.
+pub const DEFAULT_CLOUD_POINTS: usize = 1024;
+
+impl ObjectInput {
+    /// The input for a scan: a cloud of `cloud_points` points (surface samples of a
+    /// mesh, FPS of a cloud) with normals where known, and the mesh itself.
+    pub fn from_scan(scan: &capgrasp_scan::Scan, cloud_points: usize, seed: u64) -> Self {
+        let cloud = scan.to_cloud(cloud_points, seed);
+        Self {
+            cloud: cloud.points,
+            normals: cloud.normals,
+            mesh: scan.is_mesh().then(|| TriangleMesh {
+                vertices: scan.points.clone(),
+                triangles: scan.triangles.clone(),
+            }),
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -20,7 +20,11 @@ pub trait Task: Sync {
     /// Report progress, then return `Err(Cancelled)` if cancellation was requested.
     fn checkpoint(&self, fraction: f64, message: &str) -> Result<(), Cancelled> {
         self.progress(fraction, message);
-        if self.is_cancelled() { Err(Cancelled) } else { Ok(()) }
+        if self.is_cancelled() {
+            Err(Cancelled)
+        } else {
+            Ok(())
+        }
     }
 }
 
@@ -49,5 +53,73 @@ impl Task for CancelFlag {
     fn progress(&self, _fraction: f64, _message: &str) {}
     fn is_cancelled(&self) -> bool {
         self.0.load(Ordering::Relaxed)
+    }
+}
+
+/// A stage of a larger computation: maps its progress `[0, 1]` into `[from, to]` of the
+/// parent's and forwards cancellation.
+pub struct Subtask<'a> {
+    parent: &'a dyn Task,
+    from: f64,
+    to: f64,
+}
+
+impl<'a> Subtask<'a> {
+    pub fn new(parent: &'a dyn Task, from: f64, to: f64) -> Self {
+        Self { parent, from, to }
+    }
+}
+
+impl Task for Subtask<'_> {
+    fn progress(&self, fraction: f64, message: &str) {
+        let f = self.from + (self.to - self.from) * fraction.clamp(0.0, 1.0);
+        self.parent.progress(f, message);
+    }
+
+    fn is_cancelled(&self) -> bool {
+        self.parent.is_cancelled()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Mutex;
+
+    struct Recorder(Mutex<Vec<f64>>);
+
+    impl Task for Recorder {
+        fn progress(&self, fraction: f64, _message: &str) {
+            self.0.lock().unwrap().push(fraction);
+        }
+        fn is_cancelled(&self) -> bool {
+            false
+        }
+    }
+
+    #[test]
+    fn subtask_maps_progress_into_its_range() {
+        let parent = Recorder(Mutex::new(Vec::new()));
+        let sub = Subtask::new(&parent, 0.5, 0.7);
+        sub.progress(0.0, "");
+        sub.progress(0.5, "");
+        sub.progress(2.0, "");
+        let got = parent.0.lock().unwrap().clone();
+        assert!(
+            (got[0] - 0.5).abs() < 1e-12
+                && (got[1] - 0.6).abs() < 1e-12
+                && (got[2] - 0.7).abs() < 1e-12
+        );
+    }
+
+    #[test]
+    fn cancel_flag_stops_checkpoints() {
+        let flag = CancelFlag::default();
+        assert!(flag.checkpoint(0.1, "").is_ok());
+        flag.cancel();
+        assert_eq!(
+            Subtask::new(&flag, 0.0, 1.0).checkpoint(0.2, ""),
+            Err(Cancelled)
+        );
     }
 }
