@@ -125,7 +125,9 @@ fn finite(name: &str, v: f64) -> Result<(), StoreError> {
     if v.is_finite() {
         Ok(())
     } else {
-        Err(StoreError::Invalid(format!("{name} must be a finite number")))
+        Err(StoreError::Invalid(format!(
+            "{name} must be a finite number"
+        )))
     }
 }
 
@@ -134,17 +136,23 @@ fn fraction(name: &str, v: f64) -> Result<(), StoreError> {
     if (0.0..=1.0).contains(&v) {
         Ok(())
     } else {
-        Err(StoreError::Invalid(format!("{name} must be between 0 and 1, got {v}")))
+        Err(StoreError::Invalid(format!(
+            "{name} must be between 0 and 1, got {v}"
+        )))
     }
 }
 
 fn check_run(run: &NewBenchmarkRun) -> Result<(), StoreError> {
     let name = run.name.trim();
     if name.is_empty() || name.len() > 200 {
-        return Err(StoreError::Invalid("a benchmark run needs a name of 1-200 characters".into()));
+        return Err(StoreError::Invalid(
+            "a benchmark run needs a name of 1-200 characters".into(),
+        ));
     }
     if run.metrics.is_empty() {
-        return Err(StoreError::Invalid("a benchmark run needs at least one metric row".into()));
+        return Err(StoreError::Invalid(
+            "a benchmark run needs at least one metric row".into(),
+        ));
     }
     if let Some(d) = run.duration_s {
         finite("duration_s", d)?;
@@ -165,18 +173,26 @@ fn check_run(run: &NewBenchmarkRun) -> Result<(), StoreError> {
         fraction(&at("kept_ratio"), m.kept_ratio)?;
         fraction(&at("success_rate"), m.success_rate)?;
         if m.grasps < 0 {
-            return Err(StoreError::Invalid(format!("{} must not be negative", at("grasps"))));
+            return Err(StoreError::Invalid(format!(
+                "{} must not be negative",
+                at("grasps")
+            )));
         }
         if let Some(t) = m.sampling_time_s {
             finite(&at("sampling_time_s"), t)?;
         }
         if m.curve.iter().flatten().any(|v| !v.is_finite()) {
-            return Err(StoreError::Invalid(format!("{} has a non-finite point", at("curve"))));
+            return Err(StoreError::Invalid(format!(
+                "{} has a non-finite point",
+                at("curve")
+            )));
         }
     }
     for (i, r) in run.results.iter().enumerate() {
         if r.grasps < 0 || r.kept < 0 || r.successes < 0 || r.sector < 0 {
-            return Err(StoreError::Invalid(format!("results[{i}] has a negative count")));
+            return Err(StoreError::Invalid(format!(
+                "results[{i}] has a negative count"
+            )));
         }
         if r.kept > r.grasps || r.successes > r.grasps {
             return Err(StoreError::Invalid(format!(
@@ -252,7 +268,12 @@ pub async fn register_benchmark_run(
         .bind(r.sampling_time_s)
         .execute(&mut *tx)
         .await
-        .map_err(|e| duplicate(e, "two result rows share an object, method, half-angle and sector"))?;
+        .map_err(|e| {
+            duplicate(
+                e,
+                "two result rows share an object, method, half-angle and sector",
+            )
+        })?;
     }
     crate::activity::record(
         &mut tx,
@@ -483,7 +504,8 @@ pub struct JobPage {
     pub next_cursor: Option<String>,
 }
 
-const JOB_SELECT: &str = "SELECT j.id, j.kind, j.status, j.payload, j.result, j.progress, j.attempts,
+const JOB_SELECT: &str =
+    "SELECT j.id, j.kind, j.status, j.payload, j.result, j.progress, j.attempts,
         j.last_error, CAST(j.project_id AS INTEGER) AS project_id, p.name AS project,
         u.username AS author, j.created_at, j.started_at, j.finished_at
     FROM jobs j
@@ -517,7 +539,11 @@ pub async fn list_jobs(
         .await?;
     let more = items.len() as i64 > limit;
     items.truncate(limit.max(0) as usize);
-    let next_cursor = if more { items.last().map(|j| j.id.clone()) } else { None };
+    let next_cursor = if more {
+        items.last().map(|j| j.id.clone())
+    } else {
+        None
+    };
     Ok(JobPage { items, next_cursor })
 }
 
@@ -567,7 +593,8 @@ impl SetRun {
     }
 }
 
-const SET_SELECT: &str = "SELECT s.id, s.project_id, p.name AS project, s.object_id, o.name AS object,
+const SET_SELECT: &str =
+    "SELECT s.id, s.project_id, p.name AS project, s.object_id, o.name AS object,
         s.name, s.method, s.params, s.job_id, s.partial, s.grasp_count, s.review_state,
         s.review_reason, u.username AS author, s.created_at, c.half_angle_deg AS alpha_deg,
         (SELECT (j.finished_at - j.started_at) / 1000.0 FROM jobs j
@@ -807,4 +834,140 @@ pub async fn review_counts(
     .bind(project_id)
     .fetch_all(db)
     .await?)
+}
+
+/// The projects a scope can see, by name: (id, name).
+pub async fn visible_projects(db: &Db, scope: Scope) -> Result<Vec<(i64, String)>, StoreError> {
+    Ok(sqlx::query_as(
+        "SELECT id, name FROM projects
+         WHERE ?1 IS NULL OR id IN (SELECT project_id FROM project_members WHERE user_id = ?1)
+         ORDER BY name",
+    )
+    .bind(scope.member_filter())
+    .fetch_all(db)
+    .await?)
+}
+
+/// Read a benchmark results folder as the benchmark runner writes it (`summary.json`
+/// with the run report and its Table I / curves, `objects/<object>.jsonl` with one unit
+/// per line) into a run to register. The field names are the runner's JSON, so this
+/// crate does not depend on the runner. Table I rows without an AUC (no ground truth)
+/// are left out.
+pub fn run_from_results_folder(
+    dir: &std::path::Path,
+    project_id: i64,
+    name: &str,
+) -> Result<NewBenchmarkRun, StoreError> {
+    use serde_json::Value;
+    let invalid = |what: String| StoreError::Invalid(format!("{}: {what}", dir.display()));
+    let summary_path = dir.join("summary.json");
+    let report: Value = serde_json::from_slice(&std::fs::read(&summary_path)?)
+        .map_err(|e| invalid(format!("summary.json is not JSON: {e}")))?;
+    let f64_of = |v: &Value, k: &str| v.get(k).and_then(Value::as_f64);
+    let str_of = |v: &Value, k: &str| v.get(k).and_then(Value::as_str).map(str::to_string);
+    let summary = report.get("summary").unwrap_or(&Value::Null);
+    let curves = summary
+        .get("curves")
+        .and_then(Value::as_array)
+        .cloned()
+        .unwrap_or_default();
+    let mut metrics = Vec::new();
+    for row in summary
+        .get("table")
+        .and_then(Value::as_array)
+        .into_iter()
+        .flatten()
+    {
+        let (Some(method), Some(alpha), Some(auc)) = (
+            str_of(row, "method"),
+            f64_of(row, "alpha_deg"),
+            f64_of(row, "auc"),
+        ) else {
+            continue;
+        };
+        let curve = curves
+            .iter()
+            .find(|c| {
+                str_of(c, "method").as_deref() == Some(method.as_str())
+                    && f64_of(c, "alpha_deg") == Some(alpha)
+            })
+            .and_then(|c| c.get("points").and_then(Value::as_array))
+            .map(|pts| {
+                pts.iter()
+                    .filter_map(|p| Some([f64_of(p, "coverage")?, f64_of(p, "success_rate")?]))
+                    .collect()
+            })
+            .unwrap_or_default();
+        metrics.push(MethodAlphaMetric {
+            method,
+            alpha_deg: alpha,
+            auc,
+            kept_ratio: f64_of(row, "kept_ratio").unwrap_or(0.0),
+            success_rate: f64_of(row, "success_rate").unwrap_or(0.0),
+            grasps: row.get("grasps").and_then(Value::as_i64).unwrap_or(0),
+            sampling_time_s: f64_of(row, "sample_ms").map(|ms| ms / 1000.0),
+            curve,
+        });
+    }
+    let mut results = Vec::new();
+    let objects_dir = dir.join("objects");
+    if objects_dir.is_dir() {
+        let mut files: Vec<_> = std::fs::read_dir(&objects_dir)?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "jsonl"))
+            .collect();
+        files.sort();
+        for file in files {
+            let text = std::fs::read_to_string(&file)?;
+            for (i, line) in text
+                .lines()
+                .enumerate()
+                .filter(|(_, l)| !l.trim().is_empty())
+            {
+                let unit: Value = serde_json::from_str(line)
+                    .map_err(|e| invalid(format!("{} line {}: {e}", file.display(), i + 1)))?;
+                let count = |k: &str| unit.get(k).and_then(Value::as_i64).unwrap_or(0);
+                let kept = unit
+                    .get("outcomes")
+                    .and_then(Value::as_array)
+                    .map(|o| {
+                        o.iter()
+                            .filter(|g| g.get("in_cone") == Some(&Value::Bool(true)))
+                            .count() as i64
+                    })
+                    .unwrap_or(0);
+                results.push(SectorResult {
+                    object: str_of(&unit, "object").ok_or_else(|| {
+                        invalid(format!("{} line {} has no object", file.display(), i + 1))
+                    })?,
+                    method: str_of(&unit, "method").unwrap_or_default(),
+                    alpha_deg: f64_of(&unit, "alpha_deg").unwrap_or(0.0),
+                    sector: count("sector"),
+                    grasps: count("grasps"),
+                    kept,
+                    successes: count("successes"),
+                    auc: f64_of(&unit, "auc"),
+                    sampling_time_s: f64_of(&unit, "sample_ms").map(|ms| ms / 1000.0),
+                });
+            }
+        }
+    }
+    let units_total = report
+        .get("units_total")
+        .and_then(Value::as_u64)
+        .unwrap_or(0) as usize;
+    Ok(NewBenchmarkRun {
+        project_id,
+        name: name.to_string(),
+        job_id: None,
+        config: serde_json::json!({
+            "config": report.get("config").cloned().unwrap_or(Value::Null),
+            "objects": report.get("objects").cloned().unwrap_or(Value::Null),
+            "folder": dir.display().to_string(),
+        }),
+        duration_s: f64_of(&report, "elapsed_s"),
+        partial: units_total > 0 && results.len() < units_total,
+        metrics,
+        results,
+    })
 }

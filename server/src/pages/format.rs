@@ -32,7 +32,11 @@ pub fn duration(seconds: Option<f64>) -> String {
     } else if s < 3600.0 {
         format!("{} min {:02} s", (s / 60.0).floor(), (s % 60.0).floor())
     } else {
-        format!("{} h {:02} min", (s / 3600.0).floor(), ((s % 3600.0) / 60.0).floor())
+        format!(
+            "{} h {:02} min",
+            (s / 3600.0).floor(),
+            ((s % 3600.0) / 60.0).floor()
+        )
     }
 }
 
@@ -45,7 +49,9 @@ pub fn epoch_ms(ms: i64) -> String {
 
 /// A stored RFC 3339 timestamp shown to the second.
 pub fn stamp(s: &str) -> String {
-    s.get(..19).map(|d| format!("{}Z", d.replace('T', " "))).unwrap_or_else(|| s.to_string())
+    s.get(..19)
+        .map(|d| format!("{}Z", d.replace('T', " ")))
+        .unwrap_or_else(|| s.to_string())
 }
 
 /// A half-angle in degrees without a needless `.0`.
@@ -62,7 +68,9 @@ pub fn url_encode(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
     for b in s.bytes() {
         match b {
-            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'_' | b'.' | b'~' => out.push(b as char),
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'_' | b'.' | b'~' => {
+                out.push(b as char)
+            }
             _ => {
                 let _ = write!(out, "%{b:02X}");
             }
@@ -75,7 +83,11 @@ pub fn url_encode(s: &str) -> String {
 pub fn query(pairs: &[(&str, Option<String>)]) -> String {
     pairs
         .iter()
-        .filter_map(|(k, v)| v.as_ref().filter(|v| !v.is_empty()).map(|v| format!("{k}={}", url_encode(v))))
+        .filter_map(|(k, v)| {
+            v.as_ref()
+                .filter(|v| !v.is_empty())
+                .map(|v| format!("{k}={}", url_encode(v)))
+        })
         .collect::<Vec<_>>()
         .join("&")
 }
@@ -140,6 +152,13 @@ mod tests {
 
     #[test]
     fn queries_skip_empty_values_and_encode() {
-        assert_eq!(query(&[("a", Some("1 2".into())), ("b", None), ("c", Some(String::new()))]), "a=1%202");
+        assert_eq!(
+            query(&[
+                ("a", Some("1 2".into())),
+                ("b", None),
+                ("c", Some(String::new()))
+            ]),
+            "a=1%202"
+        );
     }
 }

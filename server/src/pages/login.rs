@@ -49,7 +49,10 @@ pub struct LoginForm {
     next: Option<String>,
 }
 
-pub async fn submit(State(state): State<AppState>, Form(f): Form<LoginForm>) -> PageResult<Response> {
+pub async fn submit(
+    State(state): State<AppState>,
+    Form(f): Form<LoginForm>,
+) -> PageResult<Response> {
     let next = safe_next(f.next.as_deref());
     let Some(user) = auth::check_login(&state, f.username.trim(), &f.password).await? else {
         let page = LoginPage {
@@ -64,12 +67,18 @@ pub async fn submit(State(state): State<AppState>, Form(f): Form<LoginForm>) -> 
         .format("%Y-%m-%dT%H:%M:%S%.3fZ")
         .to_string();
     users::create_session(&state.db, user.id, &secret, &csrf, &expires).await?;
-    let secure = if state.config.secure_cookies { "; Secure" } else { "" };
+    let secure = if state.config.secure_cookies {
+        "; Secure"
+    } else {
+        ""
+    };
     let max_age = SESSION_DAYS * 86_400;
     let mut res = Redirect::to(&next).into_response();
     let h = res.headers_mut();
     for cookie in [
-        format!("{SESSION_COOKIE}={secret}; Path=/; HttpOnly; SameSite=Lax; Max-Age={max_age}{secure}"),
+        format!(
+            "{SESSION_COOKIE}={secret}; Path=/; HttpOnly; SameSite=Lax; Max-Age={max_age}{secure}"
+        ),
         format!("{CSRF_COOKIE}={csrf}; Path=/; SameSite=Lax; Max-Age={max_age}{secure}"),
     ] {
         h.append(
@@ -94,7 +103,8 @@ pub async fn logout(
     for name in [SESSION_COOKIE, CSRF_COOKIE] {
         res.headers_mut().append(
             header::SET_COOKIE,
-            HeaderValue::from_str(&format!("{name}=; Path=/; Max-Age=0")).map_err(ApiError::internal)?,
+            HeaderValue::from_str(&format!("{name}=; Path=/; Max-Age=0"))
+                .map_err(ApiError::internal)?,
         );
     }
     Ok(res)

@@ -15,7 +15,9 @@ use serde::Deserialize;
 
 use super::format::{self, Csv, cell, degrees, opt_num3, opt_pct, query};
 use super::plots::{self, Chart, ChartKind, Series};
-use super::{Nav, PageError, PageResult, PageUser, checked_project, download, opt_f64, opt_i64, opt_str};
+use super::{
+    Nav, PageError, PageResult, PageUser, checked_project, download, opt_f64, opt_i64, opt_str,
+};
 use crate::app::AppState;
 use crate::auth::{Auth, Principal};
 use crate::error::{ApiError, ApiResult};
@@ -157,7 +159,14 @@ impl Filters {
             ("run", self.run.as_ref().map(|r| r.id.to_string())),
             (
                 "source",
-                Some(if self.source == Source::Sets { "sets" } else { "benchmark" }.to_string()),
+                Some(
+                    if self.source == Source::Sets {
+                        "sets"
+                    } else {
+                        "benchmark"
+                    }
+                    .to_string(),
+                ),
             ),
             ("object", self.object.clone()),
             ("method", self.method.clone()),
@@ -174,7 +183,10 @@ impl Filters {
                     .to_string(),
                 ),
             ),
-            ("dir", Some(if self.desc { "desc" } else { "asc" }.to_string())),
+            (
+                "dir",
+                Some(if self.desc { "desc" } else { "asc" }.to_string()),
+            ),
             ("x", Some(self.x.name().to_string())),
             ("y", Some(self.y.name().to_string())),
         ];
@@ -203,11 +215,15 @@ async fn parse_filters(state: &AppState, who: &Principal, q: &MethodsQuery) -> P
     let run = match opt_i64("run", &q.run)? {
         Some(id) => {
             let run = dashboards::get_benchmark_run(&state.db, id).await?;
-            who.require(state, run.project_id, Role::Viewer, "benchmark run").await?;
+            who.require(state, run.project_id, Role::Viewer, "benchmark run")
+                .await?;
             Some(run)
         }
         None if !wants_sets => {
-            let page = PageRequest { before: None, limit: 1 };
+            let page = PageRequest {
+                before: None,
+                limit: 1,
+            };
             dashboards::list_benchmark_runs(&state.db, who.scope(), project, &page)
                 .await?
                 .items
@@ -216,7 +232,11 @@ async fn parse_filters(state: &AppState, who: &Principal, q: &MethodsQuery) -> P
         }
         None => None,
     };
-    let source = if wants_sets || run.is_none() { Source::Sets } else { Source::Benchmark };
+    let source = if wants_sets || run.is_none() {
+        Source::Sets
+    } else {
+        Source::Benchmark
+    };
     let sort = match q.sort.as_deref().map(str::trim) {
         None | Some("") | Some("method") => SortKey::Method,
         Some("auc") => SortKey::Auc,
@@ -232,13 +252,21 @@ async fn parse_filters(state: &AppState, who: &Principal, q: &MethodsQuery) -> P
         None | Some("") => sort != SortKey::Method,
         Some("asc") => false,
         Some("desc") => true,
-        Some(s) => return Err(PageError(ApiError::bad_request(format!("dir must be asc or desc; got {s:?}")))),
+        Some(s) => {
+            return Err(PageError(ApiError::bad_request(format!(
+                "dir must be asc or desc; got {s:?}"
+            ))));
+        }
     };
     let x = Metric::parse("x", q.x.as_deref(), Metric::KeptRatio)?;
     let y = Metric::parse(
         "y",
         q.y.as_deref(),
-        if source == Source::Benchmark { Metric::Auc } else { Metric::SuccessRate },
+        if source == Source::Benchmark {
+            Metric::Auc
+        } else {
+            Metric::SuccessRate
+        },
     )?;
     Ok(Filters {
         project,
@@ -255,22 +283,28 @@ async fn parse_filters(state: &AppState, who: &Principal, q: &MethodsQuery) -> P
 }
 
 /// The points the filters select, and (unfiltered by method/alpha) the choices.
-async fn points(state: &AppState, who: &Principal, f: &Filters) -> PageResult<(Vec<Point>, Vec<String>, Vec<f64>)> {
+async fn points(
+    state: &AppState,
+    who: &Principal,
+    f: &Filters,
+) -> PageResult<(Vec<Point>, Vec<String>, Vec<f64>)> {
     let all: Vec<Point> = match (&f.source, &f.run) {
-        (Source::Benchmark, Some(run)) => dashboards::benchmark_metrics(&state.db, run.id, None, None)
-            .await?
-            .into_iter()
-            .map(|m| Point {
-                method: m.method,
-                alpha_deg: Some(m.alpha_deg),
-                auc: Some(m.auc),
-                kept_ratio: Some(m.kept_ratio),
-                success_rate: Some(m.success_rate),
-                grasps: m.grasps,
-                sampling_time_s: m.sampling_time_s,
-                curve: m.curve,
-            })
-            .collect(),
+        (Source::Benchmark, Some(run)) => {
+            dashboards::benchmark_metrics(&state.db, run.id, None, None)
+                .await?
+                .into_iter()
+                .map(|m| Point {
+                    method: m.method,
+                    alpha_deg: Some(m.alpha_deg),
+                    auc: Some(m.auc),
+                    kept_ratio: Some(m.kept_ratio),
+                    success_rate: Some(m.success_rate),
+                    grasps: m.grasps,
+                    sampling_time_s: m.sampling_time_s,
+                    curve: m.curve,
+                })
+                .collect()
+        }
         _ => {
             let object_id = opt_i64("object", &f.object)?;
             let filter = SetMetricFilter {
@@ -304,7 +338,10 @@ async fn points(state: &AppState, who: &Principal, f: &Filters) -> PageResult<(V
     let chosen = all
         .into_iter()
         .filter(|p| f.method.as_ref().is_none_or(|m| &p.method == m))
-        .filter(|p| f.alpha.is_none_or(|a| p.alpha_deg.is_some_and(|x| (x - a).abs() < 1e-9)))
+        .filter(|p| {
+            f.alpha
+                .is_none_or(|a| p.alpha_deg.is_some_and(|x| (x - a).abs() < 1e-9))
+        })
         .collect();
     Ok((chosen, methods, alphas))
 }
@@ -342,7 +379,13 @@ fn alpha_key(a: Option<f64>) -> String {
 }
 
 fn table_one(points: &[Point], f: &Filters) -> TableOne {
-    let first = |p: &Point| if f.source == Source::Benchmark { p.auc } else { p.success_rate };
+    let first = |p: &Point| {
+        if f.source == Source::Benchmark {
+            p.auc
+        } else {
+            p.success_rate
+        }
+    };
     let mut alphas: Vec<Option<f64>> = points.iter().map(|p| p.alpha_deg).collect();
     alphas.sort_by(|a, b| match (a, b) {
         (Some(a), Some(b)) => a.total_cmp(b),
@@ -363,8 +406,16 @@ fn table_one(points: &[Point], f: &Filters) -> TableOne {
             .fold(f64::NEG_INFINITY, f64::max)
     };
     let mean = |m: &str, metric: &dyn Fn(&Point) -> Option<f64>| {
-        let v: Vec<f64> = points.iter().filter(|p| p.method == m).filter_map(metric).collect();
-        if v.is_empty() { f64::NEG_INFINITY } else { v.iter().sum::<f64>() / v.len() as f64 }
+        let v: Vec<f64> = points
+            .iter()
+            .filter(|p| p.method == m)
+            .filter_map(metric)
+            .collect();
+        if v.is_empty() {
+            f64::NEG_INFINITY
+        } else {
+            v.iter().sum::<f64>() / v.len() as f64
+        }
     };
     match f.sort {
         SortKey::Method => {}
@@ -396,7 +447,11 @@ fn table_one(points: &[Point], f: &Filters) -> TableOne {
                             method: m.clone(),
                             alpha: alpha_key(a),
                             raw: v.map(|v| v.to_string()).unwrap_or_default(),
-                            first: if f.source == Source::Benchmark { opt_num3(v) } else { opt_pct(v) },
+                            first: if f.source == Source::Benchmark {
+                                opt_num3(v)
+                            } else {
+                                opt_pct(v)
+                            },
                             first_best: v.is_some_and(|v| (v - best_first).abs() < 1e-12),
                             kept: opt_pct(p.kept_ratio),
                             kept_best: p.kept_ratio.is_some_and(|k| (k - best_kept).abs() < 1e-12),
@@ -417,8 +472,15 @@ fn table_one(points: &[Point], f: &Filters) -> TableOne {
         })
         .collect();
     TableOne {
-        first_metric: if f.source == Source::Benchmark { "AUC" } else { "success" },
-        alphas: alphas.iter().map(|a| a.map_or_else(|| "no cone".into(), degrees)).collect(),
+        first_metric: if f.source == Source::Benchmark {
+            "AUC"
+        } else {
+            "success"
+        },
+        alphas: alphas
+            .iter()
+            .map(|a| a.map_or_else(|| "no cone".into(), degrees))
+            .collect(),
         rows,
     }
 }
@@ -446,7 +508,14 @@ fn curve_chart(points: &[Point], alpha: f64, id: String) -> Chart {
         title: format!("Success over coverage, α = {}", degrees(alpha)),
         x_label: "coverage (fraction of ground-truth grasps)".into(),
         y_label: "success rate (fraction)".into(),
-        x_range: Some((0.0, if xmax > 0.0 { (xmax * 1.05).min(1.0) } else { 1.0 })),
+        x_range: Some((
+            0.0,
+            if xmax > 0.0 {
+                (xmax * 1.05).min(1.0)
+            } else {
+                1.0
+            },
+        )),
         y_range: Some((0.0, 1.0)),
         kind: ChartKind::Line,
         series,
@@ -468,7 +537,10 @@ fn scatter_chart(points: &[Point], x: Metric, y: Metric) -> Chart {
                 .collect();
             Series {
                 label: (*m).to_string(),
-                points: mine.iter().map(|p| [x.of(p).unwrap_or(0.0), y.of(p).unwrap_or(0.0)]).collect(),
+                points: mine
+                    .iter()
+                    .map(|p| [x.of(p).unwrap_or(0.0), y.of(p).unwrap_or(0.0)])
+                    .collect(),
                 point_titles: mine
                     .iter()
                     .map(|p| {
@@ -523,9 +595,14 @@ async fn breakdown(state: &AppState, f: &Filters) -> PageResult<Option<Breakdown
     let Some(run) = f.run.as_ref().filter(|_| f.source == Source::Benchmark) else {
         return Ok(None);
     };
-    let rows =
-        dashboards::object_breakdown(&state.db, run.id, f.object.as_deref(), f.method.as_deref(), f.alpha)
-            .await?;
+    let rows = dashboards::object_breakdown(
+        &state.db,
+        run.id,
+        f.object.as_deref(),
+        f.method.as_deref(),
+        f.alpha,
+    )
+    .await?;
     let mut methods: Vec<String> = rows.iter().map(|r| r.method.clone()).collect();
     methods.sort();
     methods.dedup();
@@ -546,14 +623,22 @@ async fn breakdown(state: &AppState, f: &Filters) -> PageResult<Option<Breakdown
                             grasps: r.grasps,
                             best: r.successes == best && best > 0,
                         },
-                        None => BreakdownCell { present: false, successes: 0, grasps: 0, best: false },
+                        None => BreakdownCell {
+                            present: false,
+                            successes: 0,
+                            grasps: 0,
+                            best: false,
+                        },
                     })
                     .collect(),
                 object: o,
             }
         })
         .collect();
-    Ok(Some(Breakdown { methods, rows: table }))
+    Ok(Some(Breakdown {
+        methods,
+        rows: table,
+    }))
 }
 
 // ---------------------------------------------------------------------------------
@@ -607,10 +692,17 @@ pub struct RunSummary {
     pub partial: bool,
 }
 
-fn choices<T: PartialEq>(items: impl IntoIterator<Item = (T, String, String)>, selected: Option<&T>) -> Vec<Choice> {
+fn choices<T: PartialEq>(
+    items: impl IntoIterator<Item = (T, String, String)>,
+    selected: Option<&T>,
+) -> Vec<Choice> {
     items
         .into_iter()
-        .map(|(v, value, label)| Choice { selected: selected == Some(&v), value, label })
+        .map(|(v, value, label)| Choice {
+            selected: selected == Some(&v),
+            value,
+            label,
+        })
         .collect()
 }
 
@@ -633,7 +725,10 @@ pub async fn page(
                 let id = format!("curves-plot-{}", a.to_string().replace('.', "_"));
                 CurvePlot {
                     svg: plots::render(&curve_chart(&pts, a, id.clone())),
-                    svg_url: format!("/dash/methods/curves.svg?{}", f.query(&[("alpha", Some(a.to_string()))])),
+                    svg_url: format!(
+                        "/dash/methods/curves.svg?{}",
+                        f.query(&[("alpha", Some(a.to_string()))])
+                    ),
                     id,
                 }
             })
@@ -644,26 +739,48 @@ pub async fn page(
     let scatter_svg = plots::render(&scatter_chart(&pts, f.x, f.y));
     let breakdown = breakdown(&state, &f).await?;
 
-    let runs_page = PageRequest { before: None, limit: 100 };
-    let runs = dashboards::list_benchmark_runs(&state.db, who.scope(), f.project, &runs_page).await?;
+    let runs_page = PageRequest {
+        before: None,
+        limit: 100,
+    };
+    let runs =
+        dashboards::list_benchmark_runs(&state.db, who.scope(), f.project, &runs_page).await?;
     let run_id = f.run.as_ref().map(|r| r.id);
     let objects = match (&f.source, &f.run) {
         (Source::Benchmark, Some(run)) => {
             let names = dashboards::run_objects(&state.db, run.id).await?;
-            choices(names.into_iter().map(|n| (n.clone(), n.clone(), n)), f.object.as_ref())
+            choices(
+                names.into_iter().map(|n| (n.clone(), n.clone(), n)),
+                f.object.as_ref(),
+            )
         }
         _ => {
             let list = dashboards::set_objects(&state.db, who.scope(), f.project).await?;
             let sel = opt_i64("object", &f.object)?;
-            choices(list.into_iter().map(|(id, n)| (id, id.to_string(), format!("{n} (#{id})"))), sel.as_ref())
+            choices(
+                list.into_iter()
+                    .map(|(id, n)| (id, id.to_string(), format!("{n} (#{id})"))),
+                sel.as_ref(),
+            )
         }
     };
     let mut sort_links = Vec::new();
-    for (key, label) in [("method", "method"), ("auc", "AUC"), ("kept", "kept ratio"), ("success", "success rate")] {
+    for (key, label) in [
+        ("method", "method"),
+        ("auc", "AUC"),
+        ("kept", "kept ratio"),
+        ("success", "success rate"),
+    ] {
         if key == "auc" && f.source == Source::Sets {
             continue;
         }
-        sort_links.push((label.to_string(), format!("/dash/methods?{}", f.query(&[("sort", Some(key.into())), ("dir", None)]))));
+        sort_links.push((
+            label.to_string(),
+            format!(
+                "/dash/methods?{}",
+                f.query(&[("sort", Some(key.into())), ("dir", None)])
+            ),
+        ));
     }
     let page = MethodsPage {
         is_benchmark: f.source == Source::Benchmark,
@@ -678,13 +795,29 @@ pub async fn page(
             objects: r.objects,
             partial: r.partial,
         }),
-        projects: choices(nav.projects.iter().map(|(id, n)| (*id, id.to_string(), n.clone())), f.project.as_ref()),
+        projects: choices(
+            nav.projects
+                .iter()
+                .map(|(id, n)| (*id, id.to_string(), n.clone())),
+            f.project.as_ref(),
+        ),
         runs: choices(
-            runs.items.iter().map(|r| (r.id, r.id.to_string(), format!("#{} {} ({})", r.id, r.name, format::stamp(&r.created_at)))),
+            runs.items.iter().map(|r| {
+                (
+                    r.id,
+                    r.id.to_string(),
+                    format!("#{} {} ({})", r.id, r.name, format::stamp(&r.created_at)),
+                )
+            }),
             run_id.as_ref(),
         ),
         objects,
-        methods: choices(all_methods.iter().map(|m| (m.clone(), m.clone(), m.clone())), f.method.as_ref()),
+        methods: choices(
+            all_methods
+                .iter()
+                .map(|m| (m.clone(), m.clone(), m.clone())),
+            f.method.as_ref(),
+        ),
         alphas: all_alphas
             .iter()
             .map(|a| Choice {
@@ -695,11 +828,19 @@ pub async fn page(
             .collect(),
         x_metrics: Metric::ALL
             .iter()
-            .map(|m| Choice { value: m.name().into(), label: m.caption().into(), selected: *m == f.x })
+            .map(|m| Choice {
+                value: m.name().into(),
+                label: m.caption().into(),
+                selected: *m == f.x,
+            })
             .collect(),
         y_metrics: Metric::ALL
             .iter()
-            .map(|m| Choice { value: m.name().into(), label: m.caption().into(), selected: *m == f.y })
+            .map(|m| Choice {
+                value: m.name().into(),
+                label: m.caption().into(),
+                selected: *m == f.y,
+            })
             .collect(),
         table,
         sort_links,
@@ -722,7 +863,15 @@ pub async fn table_csv(
 ) -> PageResult<Response> {
     let f = parse_filters(&state, &who, &q).await?;
     let (pts, _, _) = points(&state, &who, &f).await?;
-    let mut csv = Csv::new(&["method", "alpha_deg", "auc", "kept_ratio", "success_rate", "grasps", "sampling_time_s"]);
+    let mut csv = Csv::new(&[
+        "method",
+        "alpha_deg",
+        "auc",
+        "kept_ratio",
+        "success_rate",
+        "grasps",
+        "sampling_time_s",
+    ]);
     for p in &pts {
         csv.row([
             p.method.clone(),
@@ -752,16 +901,43 @@ pub async fn objects_csv(
         .run
         .as_ref()
         .filter(|_| f.source == Source::Benchmark)
-        .ok_or_else(|| PageError(ApiError::bad_request("the per-object breakdown needs a benchmark run (run=ID)")))?;
-    let rows =
-        dashboards::object_breakdown(&state.db, run.id, f.object.as_deref(), f.method.as_deref(), f.alpha)
-            .await?;
-    let mut csv = Csv::new(&["object", "method", "grasps", "kept", "successes", "success_rate"]);
+        .ok_or_else(|| {
+            PageError(ApiError::bad_request(
+                "the per-object breakdown needs a benchmark run (run=ID)",
+            ))
+        })?;
+    let rows = dashboards::object_breakdown(
+        &state.db,
+        run.id,
+        f.object.as_deref(),
+        f.method.as_deref(),
+        f.alpha,
+    )
+    .await?;
+    let mut csv = Csv::new(&[
+        "object",
+        "method",
+        "grasps",
+        "kept",
+        "successes",
+        "success_rate",
+    ]);
     for r in rows {
         let rate = (r.grasps > 0).then(|| r.successes as f64 / r.grasps as f64);
-        csv.row([r.object, r.method, r.grasps.to_string(), r.kept.to_string(), r.successes.to_string(), cell(rate)]);
+        csv.row([
+            r.object,
+            r.method,
+            r.grasps.to_string(),
+            r.kept.to_string(),
+            r.successes.to_string(),
+            cell(rate),
+        ]);
     }
-    Ok(download("text/csv; charset=utf-8", &format!("benchmark-{}-objects.csv", run.id), csv.finish()))
+    Ok(download(
+        "text/csv; charset=utf-8",
+        &format!("benchmark-{}-objects.csv", run.id),
+        csv.finish(),
+    ))
 }
 
 /// The curves of one half-angle as a standalone SVG file.
@@ -771,14 +947,20 @@ pub async fn curves_svg(
     Query(q): Query<MethodsQuery>,
 ) -> PageResult<Response> {
     let f = parse_filters(&state, &who, &q).await?;
-    let alpha = f
-        .alpha
-        .ok_or_else(|| PageError(ApiError::bad_request("name the half-angle of the curves (alpha=DEGREES)")))?;
+    let alpha = f.alpha.ok_or_else(|| {
+        PageError(ApiError::bad_request(
+            "name the half-angle of the curves (alpha=DEGREES)",
+        ))
+    })?;
     let run = f
         .run
         .as_ref()
         .filter(|_| f.source == Source::Benchmark)
-        .ok_or_else(|| PageError(ApiError::bad_request("curves need a benchmark run (run=ID)")))?;
+        .ok_or_else(|| {
+            PageError(ApiError::bad_request(
+                "curves need a benchmark run (run=ID)",
+            ))
+        })?;
     let (pts, _, _) = points(&state, &who, &f).await?;
     let svg = plots::render(&curve_chart(&pts, alpha, "curves-plot".into()));
     Ok(download(
@@ -796,7 +978,11 @@ pub async fn scatter_svg(
     let f = parse_filters(&state, &who, &q).await?;
     let (pts, _, _) = points(&state, &who, &f).await?;
     let svg = plots::render(&scatter_chart(&pts, f.x, f.y));
-    Ok(download("image/svg+xml", &format!("scatter-{}-{}.svg", f.y.name(), f.x.name()), svg))
+    Ok(download(
+        "image/svg+xml",
+        &format!("scatter-{}-{}.svg", f.y.name(), f.x.name()),
+        svg,
+    ))
 }
 
 /// Register a finished benchmark run (JSON [`NewBenchmarkRun`]); annotators and up.
@@ -806,7 +992,8 @@ pub async fn register_run(
     Auth(who): Auth,
     ApiJson(run): ApiJson<NewBenchmarkRun>,
 ) -> ApiResult<(StatusCode, Json<serde_json::Value>)> {
-    who.require(&state, run.project_id, Role::Annotator, "project").await?;
+    who.require(&state, run.project_id, Role::Annotator, "project")
+        .await?;
     let id = dashboards::register_benchmark_run(&state.db, &run, Some(who.user.id)).await?;
     Ok((
         StatusCode::CREATED,

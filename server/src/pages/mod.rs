@@ -53,11 +53,17 @@ pub fn router() -> Router<AppState> {
 }
 
 async fn stylesheet() -> Response {
-    static_asset("text/css; charset=utf-8", include_str!("../../templates/dash.css"))
+    static_asset(
+        "text/css; charset=utf-8",
+        include_str!("../../templates/dash.css"),
+    )
 }
 
 async fn script() -> Response {
-    static_asset("text/javascript; charset=utf-8", include_str!("../../templates/dash.js"))
+    static_asset(
+        "text/javascript; charset=utf-8",
+        include_str!("../../templates/dash.js"),
+    )
 }
 
 fn static_asset(content_type: &'static str, body: &'static str) -> Response {
@@ -91,8 +97,10 @@ impl FromRequestParts<AppState> for PageUser {
                     .path_and_query()
                     .map_or("/dash", |p| p.as_str())
                     .to_string();
-                Err(Redirect::to(&format!("/dash/login?next={}", format::url_encode(&next)))
-                    .into_response())
+                Err(
+                    Redirect::to(&format!("/dash/login?next={}", format::url_encode(&next)))
+                        .into_response(),
+                )
             }
             Err(e) => Err(PageError(e).into_response()),
         }
@@ -171,7 +179,9 @@ pub fn opt_i64(name: &str, v: &Option<String>) -> PageResult<Option<i64>> {
     match v.as_deref().map(str::trim) {
         None | Some("") => Ok(None),
         Some(s) => s.parse().map(Some).map_err(|_| {
-            PageError(ApiError::bad_request(format!("{name} must be an integer, got {s:?}")))
+            PageError(ApiError::bad_request(format!(
+                "{name} must be an integer, got {s:?}"
+            )))
         }),
     }
 }
@@ -184,16 +194,27 @@ pub fn opt_f64(name: &str, v: &Option<String>) -> PageResult<Option<f64>> {
             .ok()
             .filter(|x| x.is_finite())
             .map(Some)
-            .ok_or_else(|| PageError(ApiError::bad_request(format!("{name} must be a number, got {s:?}")))),
+            .ok_or_else(|| {
+                PageError(ApiError::bad_request(format!(
+                    "{name} must be a number, got {s:?}"
+                )))
+            }),
     }
 }
 
 pub fn opt_str(v: &Option<String>) -> Option<String> {
-    v.as_deref().map(str::trim).filter(|s| !s.is_empty()).map(str::to_string)
+    v.as_deref()
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(str::to_string)
 }
 
 /// A page of a keyset listing: `cursor` (the last id of the previous page) and `limit`.
-pub fn page_request(cursor: &Option<String>, limit: &Option<String>, default: i64) -> PageResult<PageRequest> {
+pub fn page_request(
+    cursor: &Option<String>,
+    limit: &Option<String>,
+    default: i64,
+) -> PageResult<PageRequest> {
     let limit = opt_i64("limit", limit)?.unwrap_or(default);
     PageRequest::new(opt_str(cursor).as_deref(), Some(limit))
         .map_err(|e| PageError(ApiError::bad_request(e.to_string())))
@@ -201,9 +222,14 @@ pub fn page_request(cursor: &Option<String>, limit: &Option<String>, default: i6
 
 /// The project a page is narrowed to: checked to be visible to the caller (404 as in
 /// the API otherwise).
-pub async fn checked_project(state: &AppState, who: &Principal, project: Option<i64>) -> PageResult<Option<i64>> {
+pub async fn checked_project(
+    state: &AppState,
+    who: &Principal,
+    project: Option<i64>,
+) -> PageResult<Option<i64>> {
     if let Some(p) = project {
-        who.require(state, p, capgrasp_store::Role::Viewer, "project").await?;
+        who.require(state, p, capgrasp_store::Role::Viewer, "project")
+            .await?;
     }
     Ok(project)
 }
@@ -213,7 +239,8 @@ pub fn download(content_type: &'static str, filename: &str, body: String) -> Res
     let disposition = HeaderValue::from_str(&format!("attachment; filename=\"{filename}\""))
         .unwrap_or_else(|_| HeaderValue::from_static("attachment"));
     let mut res = (StatusCode::OK, [(header::CONTENT_TYPE, content_type)], body).into_response();
-    res.headers_mut().insert(header::CONTENT_DISPOSITION, disposition);
+    res.headers_mut()
+        .insert(header::CONTENT_DISPOSITION, disposition);
     res
 }
 
@@ -227,7 +254,9 @@ pub struct CsrfField {
 /// A form post must echo the session's CSRF token (bearer-token callers have none).
 pub fn check_csrf(who: &Principal, token: &str) -> PageResult<()> {
     if who.csrf_token.is_some() && token.is_empty() {
-        return Err(PageError(ApiError::forbidden("the form is missing its CSRF token; reload the page")));
+        return Err(PageError(ApiError::forbidden(
+            "the form is missing its CSRF token; reload the page",
+        )));
     }
     who.check_form_csrf(token)?;
     Ok(())

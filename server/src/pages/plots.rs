@@ -78,11 +78,17 @@ pub fn ticks(lo: f64, hi: f64, target: usize) -> Vec<f64> {
     let first = (lo / step).ceil() as i64;
     let last = (hi / step).floor() as i64;
     // Rounded so 0.6 prints and compares as 0.6, not 0.6000000000000001.
-    (first..=last).map(|i| (i as f64 * step * 1e9).round() / 1e9).collect()
+    (first..=last)
+        .map(|i| (i as f64 * step * 1e9).round() / 1e9)
+        .collect()
 }
 
 fn tick_label(v: f64, step: f64) -> String {
-    let decimals = if step >= 1.0 { 0 } else { (-step.log10().floor()) as usize };
+    let decimals = if step >= 1.0 {
+        0
+    } else {
+        (-step.log10().floor()) as usize
+    };
     format!("{v:.decimals$}")
 }
 
@@ -92,12 +98,18 @@ fn data_range(chart: &Chart, axis: usize) -> (f64, f64) {
         .iter()
         .flat_map(|s| s.points.iter().map(move |p| p[axis]))
         .filter(|v| v.is_finite());
-    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
     if hi - lo < 1e-12 {
-        let pad = if lo.abs() > 1e-12 { lo.abs() * 0.1 } else { 1.0 };
+        let pad = if lo.abs() > 1e-12 {
+            lo.abs() * 0.1
+        } else {
+            1.0
+        };
         return (lo - pad, hi + pad);
     }
     let pad = (hi - lo) * 0.05;
@@ -120,7 +132,10 @@ pub fn render(chart: &Chart) -> String {
         id = esc(&chart.id),
     );
     let _ = write!(s, r##"<title>{}</title>"##, esc(&chart.title));
-    let _ = write!(s, r##"<rect width="{WIDTH}" height="{HEIGHT}" fill="#1f2329"/>"##);
+    let _ = write!(
+        s,
+        r##"<rect width="{WIDTH}" height="{HEIGHT}" fill="#1f2329"/>"##
+    );
     let _ = write!(
         s,
         r##"<text x="{LEFT}" y="22" fill="#e6e8ec" font-size="14" font-weight="600">{}</text>"##,
@@ -133,10 +148,20 @@ pub fn render(chart: &Chart) -> String {
     let ystep = if yt.len() > 1 { yt[1] - yt[0] } else { 1.0 };
     s.push_str(r##"<g class="axes" stroke="#343a44">"##);
     for &x in &xt {
-        let _ = write!(s, r##"<line x1="{0:.1}" x2="{0:.1}" y1="{TOP}" y2="{1:.1}"/>"##, sx(x), TOP + ph);
+        let _ = write!(
+            s,
+            r##"<line x1="{0:.1}" x2="{0:.1}" y1="{TOP}" y2="{1:.1}"/>"##,
+            sx(x),
+            TOP + ph
+        );
     }
     for &y in &yt {
-        let _ = write!(s, r##"<line x1="{LEFT}" x2="{0:.1}" y1="{1:.1}" y2="{1:.1}"/>"##, LEFT + pw, sy(y));
+        let _ = write!(
+            s,
+            r##"<line x1="{LEFT}" x2="{0:.1}" y1="{1:.1}" y2="{1:.1}"/>"##,
+            LEFT + pw,
+            sy(y)
+        );
     }
     let _ = write!(
         s,
@@ -189,12 +214,22 @@ pub fn render(chart: &Chart) -> String {
             .copied()
             .filter(|p| p[0].is_finite() && p[1].is_finite())
             .collect();
-        let _ = write!(s, r##"<g class="series" data-series="{}">"##, esc(&series.label));
+        let _ = write!(
+            s,
+            r##"<g class="series" data-series="{}">"##,
+            esc(&series.label)
+        );
         match chart.kind {
             ChartKind::Line => {
                 let mut d = String::new();
                 for (k, p) in pts.iter().enumerate() {
-                    let _ = write!(d, "{}{:.2},{:.2}", if k == 0 { "M" } else { " L" }, sx(p[0]), sy(p[1]));
+                    let _ = write!(
+                        d,
+                        "{}{:.2},{:.2}",
+                        if k == 0 { "M" } else { " L" },
+                        sx(p[0]),
+                        sy(p[1])
+                    );
                 }
                 if !d.is_empty() {
                     let _ = write!(
@@ -206,11 +241,10 @@ pub fn render(chart: &Chart) -> String {
             }
             ChartKind::Scatter => {
                 for (k, p) in pts.iter().enumerate() {
-                    let title = series
-                        .point_titles
-                        .get(k)
-                        .cloned()
-                        .unwrap_or_else(|| format!("{}: {:.4}, {:.4}", series.label, p[0], p[1]));
+                    let title =
+                        series.point_titles.get(k).cloned().unwrap_or_else(|| {
+                            format!("{}: {:.4}, {:.4}", series.label, p[0], p[1])
+                        });
                     let _ = write!(
                         s,
                         r##"<circle cx="{:.2}" cy="{:.2}" r="5" fill="{colour}" fill-opacity="0.85" stroke="#14161b"><title>{}</title></circle>"##,
@@ -239,7 +273,11 @@ pub fn render(chart: &Chart) -> String {
                 );
             }
             ChartKind::Scatter => {
-                let _ = write!(s, r##"<circle cx="{:.1}" cy="{y:.1}" r="5" fill="{colour}"/>"##, lx + 9.0);
+                let _ = write!(
+                    s,
+                    r##"<circle cx="{:.1}" cy="{y:.1}" r="5" fill="{colour}"/>"##,
+                    lx + 9.0
+                );
             }
         }
         let _ = write!(
@@ -284,8 +322,16 @@ mod tests {
             y_range: Some((0.0, 1.0)),
             kind: ChartKind::Line,
             series: vec![
-                Series { label: "m1 \"q\"".into(), points: vec![[0.0, 1.0], [1.0, 0.5]], point_titles: vec![] },
-                Series { label: "m2".into(), points: vec![[0.0, 0.2], [0.5, 0.4]], point_titles: vec![] },
+                Series {
+                    label: "m1 \"q\"".into(),
+                    points: vec![[0.0, 1.0], [1.0, 0.5]],
+                    point_titles: vec![],
+                },
+                Series {
+                    label: "m2".into(),
+                    points: vec![[0.0, 0.2], [0.5, 0.4]],
+                    point_titles: vec![],
+                },
             ],
             id: "t".into(),
         };

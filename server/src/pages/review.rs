@@ -17,7 +17,10 @@ use serde::Deserialize;
 
 use super::format::{self, query};
 use super::runs::{SetView, review_state_name};
-use super::{Nav, PageError, PageResult, PageUser, check_csrf, checked_project, opt_i64, opt_str, page_request};
+use super::{
+    Nav, PageError, PageResult, PageUser, check_csrf, checked_project, opt_i64, opt_str,
+    page_request,
+};
 use crate::app::AppState;
 use crate::error::ApiError;
 use crate::extract::ApiPath;
@@ -114,7 +117,13 @@ pub async fn queue(
                 key,
                 label,
                 count: stored.iter().find(|(x, _)| *x == s).map_or(0, |(_, n)| *n),
-                url: format!("/dash/review?{}", query(&[("project", Some(p.to_string())), ("state", Some(key.into()))])),
+                url: format!(
+                    "/dash/review?{}",
+                    query(&[
+                        ("project", Some(p.to_string())),
+                        ("state", Some(key.into()))
+                    ])
+                ),
                 on: review_state == Some(s),
             });
         }
@@ -204,7 +213,9 @@ pub async fn set_page(
     Query(q): Query<SetQuery>,
 ) -> PageResult<SetPage> {
     let set = dashboards::get_set_run(&state.db, id).await?;
-    let role = who.require(&state, set.project_id, Role::Viewer, "grasp set").await?;
+    let role = who
+        .require(&state, set.project_id, Role::Viewer, "grasp set")
+        .await?;
     let reviews_page = page_request(&q.reviews_cursor, &None, 20)?;
     // The set's own project: the reviews list needs no membership filter beyond the check above.
     let unrestricted = Scope {
@@ -214,8 +225,14 @@ pub async fn set_page(
     let history = reviews::list(&state.db, unrestricted, None, Some(id), &reviews_page).await?;
     let author = opt_str(&q.author);
     let ann_page = page_request(&q.cursor, &None, 50)?;
-    let annotations =
-        dashboards::annotations_with_votes(&state.db, id, who.user.id, author.as_deref(), &ann_page).await?;
+    let annotations = dashboards::annotations_with_votes(
+        &state.db,
+        id,
+        who.user.id,
+        author.as_deref(),
+        &ann_page,
+    )
+    .await?;
     let base = format!("/dash/review/sets/{id}");
     let authors = dashboards::annotation_authors(&state.db, id)
         .await?
@@ -253,9 +270,12 @@ pub async fn set_page(
                 at: format::stamp(&r.created_at),
             })
             .collect(),
-        reviews_next: history
-            .next_cursor
-            .map(|c| format!("{base}?{}", query(&[("author", author.clone()), ("reviews_cursor", Some(c))]))),
+        reviews_next: history.next_cursor.map(|c| {
+            format!(
+                "{base}?{}",
+                query(&[("author", author.clone()), ("reviews_cursor", Some(c))])
+            )
+        }),
         annotations: annotations
             .items
             .iter()
@@ -271,9 +291,12 @@ pub async fn set_page(
                 my_vote: a.my_vote.clone().unwrap_or_default(),
             })
             .collect(),
-        annotations_next: annotations
-            .next_cursor
-            .map(|c| format!("{base}?{}", query(&[("author", author.clone()), ("cursor", Some(c))]))),
+        annotations_next: annotations.next_cursor.map(|c| {
+            format!(
+                "{base}?{}",
+                query(&[("author", author.clone()), ("cursor", Some(c))])
+            )
+        }),
         all_authors_url: base,
         authors,
         set: view,
@@ -304,10 +327,19 @@ pub async fn change_state(
 ) -> PageResult<Response> {
     check_csrf(&who, &f.csrf_token)?;
     let set = capgrasp_store::grasp_sets::get_grasp_set(&state.db, id).await?;
-    who.require(&state, set.project_id, Role::Reviewer, "grasp set").await?;
+    who.require(&state, set.project_id, Role::Reviewer, "grasp set")
+        .await?;
     let new_state = parse_state(&f.state)?;
     let verdict = parse_verdict(&f.verdict)?;
-    reviews::create(&state.db, id, new_state, verdict, f.comment.trim(), who.user.id).await?;
+    reviews::create(
+        &state.db,
+        id,
+        new_state,
+        verdict,
+        f.comment.trim(),
+        who.user.id,
+    )
+    .await?;
     Ok(back_to(id))
 }
 
@@ -330,10 +362,13 @@ pub async fn comment(
 ) -> PageResult<Response> {
     check_csrf(&who, &f.csrf_token)?;
     let set = capgrasp_store::grasp_sets::get_grasp_set(&state.db, id).await?;
-    who.require(&state, set.project_id, Role::Reviewer, "grasp set").await?;
+    who.require(&state, set.project_id, Role::Reviewer, "grasp set")
+        .await?;
     let verdict = parse_verdict(&f.verdict)?;
     if f.comment.trim().is_empty() && verdict == Verdict::Comment {
-        return Err(PageError(ApiError::unprocessable("write a comment or pick agree / disagree")));
+        return Err(PageError(ApiError::unprocessable(
+            "write a comment or pick agree / disagree",
+        )));
     }
     let keep = set.review_state;
     // Rejected sets keep their reason: a comment on one is recorded without replacing it.
@@ -366,7 +401,8 @@ pub async fn vote(
 ) -> PageResult<Response> {
     check_csrf(&who, &f.csrf_token)?;
     let (set_id, project_id) = dashboards::annotation_set(&state.db, annotation_id).await?;
-    who.require(&state, project_id, Role::Reviewer, "annotation").await?;
+    who.require(&state, project_id, Role::Reviewer, "annotation")
+        .await?;
     let agree = match f.verdict.trim() {
         "agree" => true,
         "disagree" => false,
@@ -427,7 +463,11 @@ pub async fn activity(
             let next = log.next_cursor.map(|c| {
                 format!(
                     "/dash/activity?{}",
-                    query(&[("project", Some(p.to_string())), ("limit", opt_str(&q.limit)), ("cursor", Some(c))])
+                    query(&[
+                        ("project", Some(p.to_string())),
+                        ("limit", opt_str(&q.limit)),
+                        ("cursor", Some(c))
+                    ])
                 )
             });
             let entries = log

@@ -11,7 +11,9 @@ use serde::Deserialize;
 
 use super::format::{self, Csv, cell, degrees, opt_num3, opt_pct, query};
 use super::plots::{self, Chart, ChartKind, Series};
-use super::{Nav, PageError, PageResult, PageUser, checked_project, download, opt_i64, opt_str, page_request};
+use super::{
+    Nav, PageError, PageResult, PageUser, checked_project, download, opt_i64, opt_str, page_request,
+};
 use crate::app::AppState;
 use crate::auth::Principal;
 use crate::error::ApiError;
@@ -75,7 +77,11 @@ impl From<&JobRun> for JobView {
             duration: format::duration(j.duration_s()),
             weights: weights_of(&payload).unwrap_or_else(|| "default".into()),
             config: short(&j.payload, 160),
-            error: j.last_error.clone().map(|e| short(&e, 120)).unwrap_or_default(),
+            error: j
+                .last_error
+                .clone()
+                .map(|e| short(&e, 120))
+                .unwrap_or_default(),
         }
     }
 }
@@ -110,7 +116,11 @@ impl From<&SetRun> for SetView {
             alpha: s.alpha_deg.map_or_else(|| "–".into(), degrees),
             author: s.author.clone().unwrap_or_else(|| "–".into()),
             created: format::stamp(&s.created_at),
-            job: s.job_id.as_deref().map(|j| short(j, 13)).unwrap_or_else(|| "–".into()),
+            job: s
+                .job_id
+                .as_deref()
+                .map(|j| short(j, 13))
+                .unwrap_or_else(|| "–".into()),
             duration: format::duration(s.job_s),
             grasps: s.grasp_count,
             kept: opt_pct(s.kept_ratio()),
@@ -193,7 +203,9 @@ pub async fn page(
     let f = filters(&state, &who, &q).await?;
     let limit = opt_i64("limit", &q.limit)?.unwrap_or(PAGE_SIZE);
     if !(1..=500).contains(&limit) {
-        return Err(PageError(ApiError::bad_request("limit must be between 1 and 500")));
+        return Err(PageError(ApiError::bad_request(
+            "limit must be between 1 and 500",
+        )));
     }
     let jobs = dashboards::list_jobs(
         &state.db,
@@ -212,7 +224,8 @@ pub async fn page(
     };
     let sets = dashboards::list_set_runs(&state.db, who.scope(), &set_filter, &set_page).await?;
     let bench_page = page_request(&q.bench_cursor, &q.limit, PAGE_SIZE)?;
-    let bench = dashboards::list_benchmark_runs(&state.db, who.scope(), f.project, &bench_page).await?;
+    let bench =
+        dashboards::list_benchmark_runs(&state.db, who.scope(), f.project, &bench_page).await?;
     let link = |key: &'static str, cursor: Option<String>| {
         cursor.map(|c| {
             let mut pairs = base_pairs(&f);
@@ -268,14 +281,29 @@ pub async fn jobs_csv(
 ) -> PageResult<Response> {
     let f = filters(&state, &who, &q).await?;
     let mut csv = Csv::new(&[
-        "id", "kind", "status", "project", "created_by", "created_at_ms", "started_at_ms",
-        "finished_at_ms", "duration_s", "payload", "last_error",
+        "id",
+        "kind",
+        "status",
+        "project",
+        "created_by",
+        "created_at_ms",
+        "started_at_ms",
+        "finished_at_ms",
+        "duration_s",
+        "payload",
+        "last_error",
     ]);
     let mut cursor: Option<String> = None;
     for _ in 0..100 {
-        let page =
-            dashboards::list_jobs(&state.db, who.scope(), f.project, f.kind.as_deref(), cursor.as_deref(), 500)
-                .await?;
+        let page = dashboards::list_jobs(
+            &state.db,
+            who.scope(),
+            f.project,
+            f.kind.as_deref(),
+            cursor.as_deref(),
+            500,
+        )
+        .await?;
         for j in &page.items {
             csv.row([
                 j.id.clone(),
@@ -296,7 +324,11 @@ pub async fn jobs_csv(
             None => break,
         }
     }
-    Ok(download("text/csv; charset=utf-8", "jobs.csv", csv.finish()))
+    Ok(download(
+        "text/csv; charset=utf-8",
+        "jobs.csv",
+        csv.finish(),
+    ))
 }
 
 pub async fn sets_csv(
@@ -311,8 +343,21 @@ pub async fn sets_csv(
         ..SetRunFilter::default()
     };
     let mut csv = Csv::new(&[
-        "id", "project", "object", "method", "alpha_deg", "created_by", "created_at", "job_id",
-        "job_duration_s", "grasps", "kept_ratio", "success_rate", "mean_score", "review_state", "params",
+        "id",
+        "project",
+        "object",
+        "method",
+        "alpha_deg",
+        "created_by",
+        "created_at",
+        "job_id",
+        "job_duration_s",
+        "grasps",
+        "kept_ratio",
+        "success_rate",
+        "mean_score",
+        "review_state",
+        "params",
     ]);
     let mut before = None;
     for _ in 0..100 {
@@ -342,7 +387,11 @@ pub async fn sets_csv(
             None => break,
         }
     }
-    Ok(download("text/csv; charset=utf-8", "grasp-sets.csv", csv.finish()))
+    Ok(download(
+        "text/csv; charset=utf-8",
+        "grasp-sets.csv",
+        csv.finish(),
+    ))
 }
 
 // ---------------------------------------------------------------------------------
@@ -385,7 +434,8 @@ fn row(label: &str, a: String, b: String) -> CompareRow {
 
 async fn visible_set(state: &AppState, who: &Principal, id: i64) -> PageResult<SetRun> {
     let s = dashboards::get_set_run(&state.db, id).await?;
-    who.require(state, s.project_id, Role::Viewer, "grasp set").await?;
+    who.require(state, s.project_id, Role::Viewer, "grasp set")
+        .await?;
     Ok(s)
 }
 
@@ -402,7 +452,10 @@ pub async fn compare(
     let nav = Nav::new(&state, &who, "runs").await?;
     match q.kind.as_deref().map(str::trim) {
         None | Some("") | Some("sets") => {
-            let (sa, sb) = (visible_set(&state, &who, a).await?, visible_set(&state, &who, b).await?);
+            let (sa, sb) = (
+                visible_set(&state, &who, a).await?,
+                visible_set(&state, &who, b).await?,
+            );
             let (va, vb) = (SetView::from(&sa), SetView::from(&sb));
             let mut rows = vec![
                 row("project", va.project.clone(), vb.project.clone()),
@@ -412,13 +465,21 @@ pub async fn compare(
                 row("weights", va.weights.clone(), vb.weights.clone()),
                 row("by", va.author.clone(), vb.author.clone()),
                 row("created", va.created.clone(), vb.created.clone()),
-                row("job", sa.job_id.clone().unwrap_or_else(|| "–".into()), sb.job_id.clone().unwrap_or_else(|| "–".into())),
+                row(
+                    "job",
+                    sa.job_id.clone().unwrap_or_else(|| "–".into()),
+                    sb.job_id.clone().unwrap_or_else(|| "–".into()),
+                ),
                 row("took", va.duration.clone(), vb.duration.clone()),
                 row("grasps", va.grasps.to_string(), vb.grasps.to_string()),
                 row("kept ratio", va.kept.clone(), vb.kept.clone()),
                 row("success rate", va.success.clone(), vb.success.clone()),
                 row("mean score", va.score.clone(), vb.score.clone()),
-                row("annotations", sa.annotations.to_string(), sb.annotations.to_string()),
+                row(
+                    "annotations",
+                    sa.annotations.to_string(),
+                    sb.annotations.to_string(),
+                ),
                 row("review state", va.state.clone(), vb.state.clone()),
             ];
             rows.push(row("params", sa.params.clone(), sb.params.clone()));
@@ -455,30 +516,54 @@ pub async fn compare(
         }
         Some("benchmark") => {
             let ra = dashboards::get_benchmark_run(&state.db, a).await?;
-            who.require(&state, ra.project_id, Role::Viewer, "benchmark run").await?;
+            who.require(&state, ra.project_id, Role::Viewer, "benchmark run")
+                .await?;
             let rb = dashboards::get_benchmark_run(&state.db, b).await?;
-            who.require(&state, rb.project_id, Role::Viewer, "benchmark run").await?;
+            who.require(&state, rb.project_id, Role::Viewer, "benchmark run")
+                .await?;
             let ma = dashboards::benchmark_metrics(&state.db, a, None, None).await?;
             let mb = dashboards::benchmark_metrics(&state.db, b, None, None).await?;
             let mut rows = vec![
                 row("project", ra.project.clone(), rb.project.clone()),
-                row("by", ra.author.clone().unwrap_or_default(), rb.author.clone().unwrap_or_default()),
-                row("created", format::stamp(&ra.created_at), format::stamp(&rb.created_at)),
-                row("took", format::duration(ra.duration_s), format::duration(rb.duration_s)),
+                row(
+                    "by",
+                    ra.author.clone().unwrap_or_default(),
+                    rb.author.clone().unwrap_or_default(),
+                ),
+                row(
+                    "created",
+                    format::stamp(&ra.created_at),
+                    format::stamp(&rb.created_at),
+                ),
+                row(
+                    "took",
+                    format::duration(ra.duration_s),
+                    format::duration(rb.duration_s),
+                ),
                 row("objects", ra.objects.to_string(), rb.objects.to_string()),
                 row("config", ra.config.to_string(), rb.config.to_string()),
             ];
-            let mut keys: Vec<(String, f64)> =
-                ma.iter().chain(mb.iter()).map(|m| (m.method.clone(), m.alpha_deg)).collect();
+            let mut keys: Vec<(String, f64)> = ma
+                .iter()
+                .chain(mb.iter())
+                .map(|m| (m.method.clone(), m.alpha_deg))
+                .collect();
             keys.sort_by(|x, y| x.0.cmp(&y.0).then(x.1.total_cmp(&y.1)));
             keys.dedup();
             for (method, alpha) in keys {
                 let pick = |ms: &[dashboards::MetricRow]| {
                     ms.iter()
                         .find(|m| m.method == method && m.alpha_deg == alpha)
-                        .map_or_else(|| "–".to_string(), |m| format!("{} / {}", format::num3(m.auc), format::pct(m.kept_ratio)))
+                        .map_or_else(
+                            || "–".to_string(),
+                            |m| format!("{} / {}", format::num3(m.auc), format::pct(m.kept_ratio)),
+                        )
                 };
-                rows.push(row(&format!("{method} α = {} (AUC / kept)", degrees(alpha)), pick(&ma), pick(&mb)));
+                rows.push(row(
+                    &format!("{method} α = {} (AUC / kept)", degrees(alpha)),
+                    pick(&ma),
+                    pick(&mb),
+                ));
             }
             Ok(ComparePage {
                 nav,
