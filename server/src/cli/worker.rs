@@ -4,7 +4,8 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use capgrasp_jobs::{Queue, QueueConfig, WorkerConfig, WorkerPool, standard_registry};
+use capgrasp_jobs::{Queue, QueueConfig, WorkerConfig, WorkerPool, product_registry};
+use capgrasp_store::BlobStore;
 
 use super::{CliError, Report};
 use crate::app::{self, Config};
@@ -14,7 +15,8 @@ pub struct Args {
     /// Database URL (default: sqlite://<data-dir>/capgrasp.db).
     #[arg(long = "database", env = "CAPGRASP_DATABASE_URL")]
     pub database: Option<String>,
-    /// Folder holding the default database.
+    /// The server's data folder: objects' files are read from its `blobs/` (and the
+    /// database is there unless `--database` says otherwise).
     #[arg(long, default_value = "./data", env = "CAPGRASP_DATA_DIR")]
     pub data_dir: PathBuf,
     /// Jobs run at once (default: one per core).
@@ -55,7 +57,10 @@ pub fn run(args: Args) -> Result<Report, CliError> {
         .build()
         .map_err(|e| CliError::Failed(e.into()))?;
     let result = runtime.block_on(async move {
-        let queue = Queue::connect(&url, standard_registry(), QueueConfig::default())
+        let blobs = BlobStore::open(args.data_dir.join("blobs")).map_err(|e| {
+            CliError::bad_input(format!("cannot open the blob store in {}: {e}", args.data_dir.display()))
+        })?;
+        let queue = Queue::connect(&url, product_registry(blobs), QueueConfig::default())
             .await
             .map_err(|e| CliError::bad_input(format!("cannot open the database {url}: {e}")))?;
         let kinds = queue.registry().names();
