@@ -36,7 +36,10 @@ fn main() -> std::process::ExitCode {
         return std::process::ExitCode::from(2);
     };
     let recipe = match args.get(2) {
-        Some(p) => match std::fs::read_to_string(p).map_err(|e| e.to_string()).and_then(|t| serde_json::from_str::<Recipe>(&t).map_err(|e| e.to_string())) {
+        Some(p) => match std::fs::read_to_string(p)
+            .map_err(|e| e.to_string())
+            .and_then(|t| serde_json::from_str::<Recipe>(&t).map_err(|e| e.to_string()))
+        {
             Ok(r) => r,
             Err(e) => {
                 eprintln!("error: recipe {p}: {e}");
@@ -45,10 +48,16 @@ fn main() -> std::process::ExitCode {
         },
         None => Recipe::default_recipe(Path::new(capgrasp_dataset::recipe::SHARED_RANDOM_MESHES)),
     };
-    let task = Log { start: Instant::now(), last: Mutex::new(-10.0) };
+    let task = Log {
+        start: Instant::now(),
+        last: Mutex::new(-10.0),
+    };
     match generate(&recipe, Path::new(out), &task) {
         Ok(r) => {
-            println!("{}", serde_json::to_string_pretty(&r).expect("report serialises"));
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&r).expect("report serialises")
+            );
             std::process::ExitCode::SUCCESS
         }
         Err(e) => {

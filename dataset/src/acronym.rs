@@ -17,7 +17,10 @@ use capgrasp_models::task::Task;
 
 use crate::camera::{CameraConfig, random_views};
 use crate::error::DatasetError;
-use crate::format::{DecidingStage, FORMAT_VERSION, GraspSource, LabelledGrasp, Manifest, ObjectData, ObjectEntry, Split, verdict_code};
+use crate::format::{
+    DecidingStage, FORMAT_VERSION, GraspSource, LabelledGrasp, Manifest, ObjectData, ObjectEntry,
+    Split, verdict_code,
+};
 use crate::mesh::{Mesh, ObjectMesh};
 use crate::objects::ObjectSpec;
 use crate::seeds;
@@ -33,7 +36,11 @@ pub struct ImportReport {
 /// The mesh an ACRONYM file refers to: `object/file` under `meshes` (or beside the
 /// `.h5`), or its file name alone there, or the `.h5` file's own stem up to the scale.
 pub fn find_mesh(h5: &Path, object_file: Option<&str>, meshes: Option<&Path>) -> Option<PathBuf> {
-    let dirs: Vec<PathBuf> = meshes.map(Path::to_path_buf).into_iter().chain(h5.parent().map(Path::to_path_buf)).collect();
+    let dirs: Vec<PathBuf> = meshes
+        .map(Path::to_path_buf)
+        .into_iter()
+        .chain(h5.parent().map(Path::to_path_buf))
+        .collect();
     let mut names: Vec<PathBuf> = Vec::new();
     if let Some(f) = object_file {
         names.push(PathBuf::from(f));
@@ -47,7 +54,9 @@ pub fn find_mesh(h5: &Path, object_file: Option<&str>, meshes: Option<&Path>) ->
     {
         names.push(PathBuf::from(format!("{base}.obj")));
     }
-    dirs.iter().flat_map(|d| names.iter().map(move |n| d.join(n))).find(|p| p.is_file())
+    dirs.iter()
+        .flat_map(|d| names.iter().map(move |n| d.join(n)))
+        .find(|p| p.is_file())
 }
 
 /// Imports ACRONYM files into a dataset folder (all objects in the train split).
@@ -69,8 +78,12 @@ pub fn import_acronym(
     let mut entries = Vec::new();
     let (mut grasps_total, mut successes) = (0usize, 0usize);
     for (i, h5) in files.iter().enumerate() {
-        task.checkpoint(i as f64 / files.len() as f64, &format!("importing {}", h5.display()))?;
-        let data = capgrasp_sim::acronym::read(h5).map_err(|e| DatasetError::BadInput(e.to_string()))?;
+        task.checkpoint(
+            i as f64 / files.len() as f64,
+            &format!("importing {}", h5.display()),
+        )?;
+        let data =
+            capgrasp_sim::acronym::read(h5).map_err(|e| DatasetError::BadInput(e.to_string()))?;
         let scale = data
             .scale
             .ok_or_else(|| DatasetError::BadInput(format!("{}: no object/scale", h5.display())))?;
@@ -82,8 +95,13 @@ pub fn import_acronym(
             ))
         })?;
         let mesh = load_unoriented(&mesh_path, scale)?;
-        let object = ObjectMesh::single(mesh.clone()).map_err(|e| DatasetError::Mesh { what: mesh_path.display().to_string(), source: e })?;
-        let labels = data.labels.unwrap_or_else(|| vec![false; data.grasps.len()]);
+        let object = ObjectMesh::single(mesh.clone()).map_err(|e| DatasetError::Mesh {
+            what: mesh_path.display().to_string(),
+            source: e,
+        })?;
+        let labels = data
+            .labels
+            .unwrap_or_else(|| vec![false; data.grasps.len()]);
         let grasps: Vec<LabelledGrasp> = data
             .grasps
             .iter()
@@ -100,7 +118,10 @@ pub fn import_acronym(
         grasps_total += grasps.len();
         successes += labels.iter().filter(|l| **l).count();
         let object_seed = seeds::mix(seed, i as u64);
-        let spec = ObjectSpec::File { path: mesh_path.clone(), scale };
+        let spec = ObjectSpec::File {
+            path: mesh_path.clone(),
+            scale,
+        };
         let entry = ObjectEntry {
             name: format!("acronym_{i:04}_{}", spec.label()),
             split: Split::Train,
@@ -110,7 +131,12 @@ pub fn import_acronym(
             label_stage: capgrasp_sim::Stage::Physics,
         };
         let rendered = random_views(&object, &camera, views, seeds::mix(object_seed, 4));
-        ObjectData { parts: vec![mesh], grasps, views: rendered }.write(&entry.file(out))?;
+        ObjectData {
+            parts: vec![mesh],
+            grasps,
+            views: rendered,
+        }
+        .write(&entry.file(out))?;
         entries.push(entry);
     }
     let manifest = Manifest {
@@ -136,7 +162,11 @@ pub fn import_acronym(
         out_dir: out.display().to_string(),
         objects: manifest.objects.len(),
         grasps: grasps_total,
-        success_ratio: if grasps_total > 0 { successes as f64 / grasps_total as f64 } else { 0.0 },
+        success_ratio: if grasps_total > 0 {
+            successes as f64 / grasps_total as f64
+        } else {
+            0.0
+        },
     })
 }
 
@@ -145,16 +175,22 @@ fn load_unoriented(path: &Path, scale: f64) -> Result<Mesh, DatasetError> {
     let scan = capgrasp_scan::read_path(path, &capgrasp_scan::ReadOptions::with_scale(scale))
         .map_err(|e| DatasetError::BadInput(format!("{}: {e}", path.display())))?;
     if scan.triangles.is_empty() {
-        return Err(DatasetError::BadInput(format!("{} holds no triangles", path.display())));
+        return Err(DatasetError::BadInput(format!(
+            "{} holds no triangles",
+            path.display()
+        )));
     }
-    let m = Mesh::new(scan.points, scan.triangles).map_err(|e| DatasetError::Mesh { what: path.display().to_string(), source: e })?;
+    let m = Mesh::new(scan.points, scan.triangles).map_err(|e| DatasetError::Mesh {
+        what: path.display().to_string(),
+        source: e,
+    })?;
     Ok(m.welded(1e-7))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use capgrasp_models::{Gripper, Grasp};
+    use capgrasp_models::{Grasp, Gripper};
     use capgrasp_sim::acronym::{AcronymGrasps, write};
     use nalgebra::{Matrix4, Point3, UnitQuaternion, Vector3};
 
@@ -166,17 +202,31 @@ mod tests {
     fn our_tips(g: &Grasp, gripper: &Gripper) -> [Point3<f64>; 2] {
         let z = gripper.finger.pad_z_max;
         let x = gripper.max_opening / 2.0;
-        [g.transform_point(&Point3::new(x, 0.0, z)), g.transform_point(&Point3::new(-x, 0.0, z))]
+        [
+            g.transform_point(&Point3::new(x, 0.0, z)),
+            g.transform_point(&Point3::new(-x, 0.0, z)),
+        ]
     }
 
     #[test]
     fn real_files_import_with_fingers_where_acronym_puts_them() {
         let dir = tempfile::tempdir().unwrap();
-        let files: Vec<PathBuf> = ["Mug_10f6e09036350e92b3f21f1137c3c347_0.0002682457830986903.h5", "Table_99cf659ae2fe4b87b72437fd995483b_0.009700376721042367.h5"]
-            .iter()
-            .map(|f| Path::new(ACRONYM).join(f))
-            .collect();
-        let report = import_acronym(&files, None, dir.path(), 2, 1, &capgrasp_models::task::Silent).unwrap();
+        let files: Vec<PathBuf> = [
+            "Mug_10f6e09036350e92b3f21f1137c3c347_0.0002682457830986903.h5",
+            "Table_99cf659ae2fe4b87b72437fd995483b_0.009700376721042367.h5",
+        ]
+        .iter()
+        .map(|f| Path::new(ACRONYM).join(f))
+        .collect();
+        let report = import_acronym(
+            &files,
+            None,
+            dir.path(),
+            2,
+            1,
+            &capgrasp_models::task::Silent,
+        )
+        .unwrap();
         assert_eq!(report.objects, 2);
         assert_eq!(report.grasps, 4000);
         let ds = crate::format::Dataset::open(dir.path()).unwrap();
@@ -185,16 +235,27 @@ mod tests {
             let data = ds.object(entry).unwrap();
             assert_eq!(data.views.len(), 2);
             // Read the raw matrices independently of the importer.
-            let raw = hdf5_pure::File::open(h5).unwrap().dataset("grasps/transforms").unwrap().read_f64().unwrap();
+            let raw = hdf5_pure::File::open(h5)
+                .unwrap()
+                .dataset("grasps/transforms")
+                .unwrap()
+                .read_f64()
+                .unwrap();
             for (k, g) in data.grasps.iter().enumerate().step_by(97) {
                 let m = Matrix4::from_row_slice(&raw[16 * k..16 * k + 16]);
-                let theirs = ACRONYM_TIPS.map(|t| Point3::from((m * Point3::from(Vector3::from(t)).to_homogeneous()).xyz()));
+                let theirs = ACRONYM_TIPS.map(|t| {
+                    Point3::from((m * Point3::from(Vector3::from(t)).to_homogeneous()).xyz())
+                });
                 let ours = our_tips(&g.grasp, &gripper);
                 for (a, b) in theirs.iter().zip(&ours) {
-                    assert!((a - b).norm() < 1.5e-3, "grasp {k}: ACRONYM tip {a} vs ours {b}");
+                    assert!(
+                        (a - b).norm() < 1.5e-3,
+                        "grasp {k}: ACRONYM tip {a} vs ours {b}"
+                    );
                 }
             }
-            let positive = data.grasps.iter().filter(|g| g.success).count() as f64 / data.grasps.len() as f64;
+            let positive =
+                data.grasps.iter().filter(|g| g.success).count() as f64 / data.grasps.len() as f64;
             assert!(positive > 0.5 && positive < 0.85, "label ratio {positive}");
         }
     }
@@ -220,11 +281,24 @@ mod tests {
         let h5 = dir.path().join("Cube_abc_0.01.h5");
         write(
             &h5,
-            &AcronymGrasps { grasps: vec![top_down, side], labels: Some(vec![true, false]), object_file: Some("meshes/Cube/cube.obj".into()), scale: Some(0.01) },
+            &AcronymGrasps {
+                grasps: vec![top_down, side],
+                labels: Some(vec![true, false]),
+                object_file: Some("meshes/Cube/cube.obj".into()),
+                scale: Some(0.01),
+            },
         )
         .unwrap();
         let out = dir.path().join("ds");
-        let r = import_acronym(&[h5.clone()], None, &out, 1, 0, &capgrasp_models::task::Silent).unwrap();
+        let r = import_acronym(
+            std::slice::from_ref(&h5),
+            None,
+            &out,
+            1,
+            0,
+            &capgrasp_models::task::Silent,
+        )
+        .unwrap();
         assert_eq!((r.objects, r.grasps), (1, 2));
         let ds = crate::format::Dataset::open(&out).unwrap();
         let data = ds.object(&ds.manifest.objects[0]).unwrap();
@@ -238,7 +312,15 @@ mod tests {
         }
         // A missing mesh is a clear error.
         std::fs::remove_file(dir.path().join("cube.obj")).unwrap();
-        let e = import_acronym(&[h5], None, &dir.path().join("ds2"), 1, 0, &capgrasp_models::task::Silent).unwrap_err();
+        let e = import_acronym(
+            &[h5],
+            None,
+            &dir.path().join("ds2"),
+            1,
+            0,
+            &capgrasp_models::task::Silent,
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("cannot find its mesh"), "{e}");
     }
 }

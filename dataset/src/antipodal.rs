@@ -12,7 +12,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use capgrasp_models::{Gripper, Grasp};
+use capgrasp_models::{Grasp, Gripper};
 
 use crate::mesh::ObjectMesh;
 
@@ -22,21 +22,35 @@ pub trait Surface: Sync {
     fn sample(&self, n: usize, seed: u64) -> Vec<(Point3<f32>, Vector3<f32>)>;
     /// The first point on the far side of the solid from `p` along the unit `dir`
     /// (into the object), within `max_dist`, with its outward normal.
-    fn opposite(&self, p: &Point3<f32>, dir: &Vector3<f32>, max_dist: f32) -> Option<(Point3<f32>, Vector3<f32>)>;
+    fn opposite(
+        &self,
+        p: &Point3<f32>,
+        dir: &Vector3<f32>,
+        max_dist: f32,
+    ) -> Option<(Point3<f32>, Vector3<f32>)>;
 }
 
 impl Surface for ObjectMesh {
     fn sample(&self, n: usize, seed: u64) -> Vec<(Point3<f32>, Vector3<f32>)> {
         let total: f64 = self.parts.iter().map(|p| p.area()).sum();
-        if !(total > 0.0) {
+        if total.is_nan() || total <= 0.0 {
             return Vec::new();
         }
         let mut out = Vec::with_capacity(n);
         for (i, part) in self.parts.iter().enumerate() {
             // Over-sample parts of a union: points buried in another part are dropped.
             let share = part.area() / total;
-            let k = if self.part_count() > 1 { (n as f64 * share * 1.5).ceil() as usize + 4 } else { n };
-            let (pts, nrm) = capgrasp_scan::sample_surface(&part.vertices, &part.triangles, k, crate::seeds::mix(seed, i as u64));
+            let k = if self.part_count() > 1 {
+                (n as f64 * share * 1.5).ceil() as usize + 4
+            } else {
+                n
+            };
+            let (pts, nrm) = capgrasp_scan::sample_surface(
+                &part.vertices,
+                &part.triangles,
+                k,
+                crate::seeds::mix(seed, i as u64),
+            );
             for (p, m) in pts.into_iter().zip(nrm) {
                 if self.part_count() == 1 || !self.inside_other_part(&p, Some(i)) {
                     out.push((p, m));
@@ -55,7 +69,12 @@ impl Surface for ObjectMesh {
         out
     }
 
-    fn opposite(&self, p: &Point3<f32>, dir: &Vector3<f32>, max_dist: f32) -> Option<(Point3<f32>, Vector3<f32>)> {
+    fn opposite(
+        &self,
+        p: &Point3<f32>,
+        dir: &Vector3<f32>,
+        max_dist: f32,
+    ) -> Option<(Point3<f32>, Vector3<f32>)> {
         let eps = 1e-4f32;
         let mut start = p + dir * eps;
         let mut travelled = eps;
@@ -90,7 +109,11 @@ impl CloudSurface {
     /// Points and normals must be the same length; zero normals are dropped.
     pub fn new(points: Vec<Point3<f32>>, normals: Vec<Vector3<f32>>) -> Result<Self, String> {
         if points.len() != normals.len() {
-            return Err(format!("{} points but {} normals", points.len(), normals.len()));
+            return Err(format!(
+                "{} points but {} normals",
+                points.len(),
+                normals.len()
+            ));
         }
         let (points, normals): (Vec<_>, Vec<_>) = points
             .into_iter()
@@ -103,7 +126,11 @@ impl CloudSurface {
         if points.is_empty() {
             return Err("the cloud has no points with usable normals".into());
         }
-        Ok(Self { points, normals, line_radius: 0.003 })
+        Ok(Self {
+            points,
+            normals,
+            line_radius: 0.003,
+        })
     }
 }
 
@@ -118,7 +145,12 @@ impl Surface for CloudSurface {
             .collect()
     }
 
-    fn opposite(&self, p: &Point3<f32>, dir: &Vector3<f32>, max_dist: f32) -> Option<(Point3<f32>, Vector3<f32>)> {
+    fn opposite(
+        &self,
+        p: &Point3<f32>,
+        dir: &Vector3<f32>,
+        max_dist: f32,
+    ) -> Option<(Point3<f32>, Vector3<f32>)> {
         let r2 = self.line_radius * self.line_radius;
         let mut best: Option<(f32, usize)> = None;
         for (i, (q, m)) in self.points.iter().zip(&self.normals).enumerate() {
@@ -156,7 +188,13 @@ pub struct AntipodalConfig {
 
 impl Default for AntipodalConfig {
     fn default() -> Self {
-        Self { friction_cone_deg: 20.0, max_width_fraction: 0.95, min_width: 0.002, attempts_per_grasp: 30, pad_margin: 0.005 }
+        Self {
+            friction_cone_deg: 20.0,
+            max_width_fraction: 0.95,
+            min_width: 0.002,
+            attempts_per_grasp: 30,
+            pad_margin: 0.005,
+        }
     }
 }
 
@@ -171,7 +209,12 @@ pub struct AntipodalGrasp {
 
 /// Up to `n` antipodal grasps on `surface` for `gripper`, deterministic for `seed`.
 /// Fewer come back when the surface has few antipodal pairs within the opening.
-pub fn antipodal_grasps(surface: &dyn Surface, gripper: &Gripper, n: usize, seed: u64) -> Vec<AntipodalGrasp> {
+pub fn antipodal_grasps(
+    surface: &dyn Surface,
+    gripper: &Gripper,
+    n: usize,
+    seed: u64,
+) -> Vec<AntipodalGrasp> {
     antipodal_grasps_with(surface, gripper, n, seed, &AntipodalConfig::default())
 }
 
@@ -201,7 +244,9 @@ pub fn antipodal_grasps_with(
                 break;
             }
             let dir = -normal;
-            let Some((q, nq)) = surface.opposite(&p, &dir, max_w) else { continue };
+            let Some((q, nq)) = surface.opposite(&p, &dir, max_w) else {
+                continue;
+            };
             let span = q - p;
             let width = span.norm();
             if (width as f64) < config.min_width {
@@ -213,8 +258,17 @@ pub fn antipodal_grasps_with(
                 continue;
             }
             let centre = nalgebra::center(&p, &q).cast::<f64>();
-            let grasp = grasp_from_axis(&axis.cast::<f64>(), &centre, rng.random_range(0.0..std::f64::consts::TAU), rng.random_range(z_lo..=z_hi));
-            out.push(AntipodalGrasp { grasp, contacts: [p.cast::<f64>(), q.cast::<f64>()], width: width as f64 });
+            let grasp = grasp_from_axis(
+                &axis.cast::<f64>(),
+                &centre,
+                rng.random_range(0.0..std::f64::consts::TAU),
+                rng.random_range(z_lo..=z_hi),
+            );
+            out.push(AntipodalGrasp {
+                grasp,
+                contacts: [p.cast::<f64>(), q.cast::<f64>()],
+                width: width as f64,
+            });
         }
     }
     out
@@ -231,7 +285,11 @@ pub fn pad_depth_range(gripper: &Gripper, margin: f64) -> (f64, f64) {
 /// with `centre` at `depth` along the approach from the hand base.
 pub fn grasp_from_axis(axis: &Vector3<f64>, centre: &Point3<f64>, roll: f64, depth: f64) -> Grasp {
     let x = axis.normalize();
-    let helper = if x.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let helper = if x.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
     let b0 = x.cross(&helper).normalize();
     let b1 = x.cross(&b0);
     let z = b0 * roll.cos() + b1 * roll.sin();
@@ -243,7 +301,13 @@ pub fn grasp_from_axis(axis: &Vector3<f64>, centre: &Point3<f64>, roll: f64, dep
 
 /// `n` negatives-rich random poses near the surface: a uniformly random orientation
 /// whose pad centre lies within `radius` of a random surface point.
-pub fn random_grasps_near(surface: &dyn Surface, gripper: &Gripper, n: usize, radius: f64, seed: u64) -> Vec<Grasp> {
+pub fn random_grasps_near(
+    surface: &dyn Surface,
+    gripper: &Gripper,
+    n: usize,
+    radius: f64,
+    seed: u64,
+) -> Vec<Grasp> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let pts = surface.sample(n, rng.random());
     let centre_depth = gripper.grasp_center().z;
@@ -286,7 +350,10 @@ mod tests {
         let [a, b] = g.contacts.map(|c| inv * c);
         for c in [a, b] {
             assert!(c.y.abs() < 1e-6, "contact off the closing plane: {c:?}");
-            assert!(c.z >= gripper.finger.pad_z_min - 1e-9 && c.z <= gripper.finger.pad_z_max + 1e-9, "contact not between the pads: {c:?}");
+            assert!(
+                c.z >= gripper.finger.pad_z_min - 1e-9 && c.z <= gripper.finger.pad_z_max + 1e-9,
+                "contact not between the pads: {c:?}"
+            );
             assert!(c.x.abs() <= gripper.max_opening / 2.0 + 1e-9);
         }
         // On opposite sides of the centre plane, at the same depth.
@@ -297,7 +364,13 @@ mod tests {
     #[test]
     fn mesh_candidates_close_on_two_contacts() {
         let gripper = Gripper::franka_panda();
-        for kind in [ShapeKind::Box, ShapeKind::Mug, ShapeKind::Union, ShapeKind::Torus, ShapeKind::Sphere] {
+        for kind in [
+            ShapeKind::Box,
+            ShapeKind::Mug,
+            ShapeKind::Union,
+            ShapeKind::Torus,
+            ShapeKind::Sphere,
+        ] {
             let o = ObjectMesh::from_parts(procedural::generate(kind, 7)).unwrap();
             let gs = antipodal_grasps(&o, &gripper, 100, 3);
             assert!(gs.len() >= 50, "{kind:?}: only {} grasps", gs.len());
@@ -307,9 +380,15 @@ mod tests {
                 // the outside along the closing axis.
                 let axis = (g.contacts[1] - g.contacts[0]).normalize().cast::<f32>();
                 let outside = g.contacts[0].cast::<f32>() - axis * 1e-3;
-                assert!(!o.contains(&outside), "{kind:?}: first contact is not on the outer surface");
+                assert!(
+                    !o.contains(&outside),
+                    "{kind:?}: first contact is not on the outer surface"
+                );
                 let beyond = g.contacts[1].cast::<f32>() + axis * 1e-3;
-                assert!(!o.contains(&beyond), "{kind:?}: second contact is not on the outer surface");
+                assert!(
+                    !o.contains(&beyond),
+                    "{kind:?}: second contact is not on the outer surface"
+                );
             }
             assert_eq!(gs, antipodal_grasps(&o, &gripper, 100, 3));
         }

@@ -27,12 +27,26 @@ pub struct Intrinsics {
 impl Intrinsics {
     /// Kinect v2 depth camera (512 x 424, about 70 x 60 degrees).
     pub fn kinect_v2() -> Self {
-        Self { width: 512, height: 424, fx: 365.5, fy: 365.5, cx: 254.9, cy: 205.4 }
+        Self {
+            width: 512,
+            height: 424,
+            fx: 365.5,
+            fy: 365.5,
+            cx: 254.9,
+            cy: 205.4,
+        }
     }
 
     /// RealSense D415-like depth stream at 640 x 480 (about 55 x 43 degrees).
     pub fn realsense_d415() -> Self {
-        Self { width: 640, height: 480, fx: 616.0, fy: 616.0, cx: 319.5, cy: 239.5 }
+        Self {
+            width: 640,
+            height: 480,
+            fx: 616.0,
+            fy: 616.0,
+            cx: 319.5,
+            cy: 239.5,
+        }
     }
 
     pub fn validate(&self) -> Result<(), String> {
@@ -45,7 +59,9 @@ impl Intrinsics {
         if ok {
             Ok(())
         } else {
-            Err(format!("invalid camera intrinsics {self:?}: sizes must be 1..=8192 and focal lengths positive"))
+            Err(format!(
+                "invalid camera intrinsics {self:?}: sizes must be 1..=8192 and focal lengths positive"
+            ))
         }
     }
 
@@ -53,20 +69,30 @@ impl Intrinsics {
     /// front of the camera.
     pub fn project(&self, p: &Point3<f64>) -> Option<(f64, f64, f64)> {
         let depth = -p.z;
-        if !(depth > 0.0) {
+        if depth.is_nan() || depth <= 0.0 {
             return None;
         }
-        Some((self.cx + self.fx * p.x / depth, self.cy - self.fy * p.y / depth, depth))
+        Some((
+            self.cx + self.fx * p.x / depth,
+            self.cy - self.fy * p.y / depth,
+            depth,
+        ))
     }
 
     /// The camera-frame point at pixel coordinates (u, v) and depth.
     pub fn unproject(&self, u: f64, v: f64, depth: f64) -> Point3<f64> {
-        Point3::new((u - self.cx) / self.fx * depth, -(v - self.cy) / self.fy * depth, -depth)
+        Point3::new(
+            (u - self.cx) / self.fx * depth,
+            -(v - self.cy) / self.fy * depth,
+            -depth,
+        )
     }
 
     /// Unit direction of the ray through the centre of pixel (u, v), camera frame.
     pub fn pixel_ray(&self, u: u32, v: u32) -> Vector3<f64> {
-        self.unproject(u as f64 + 0.5, v as f64 + 0.5, 1.0).coords.normalize()
+        self.unproject(u as f64 + 0.5, v as f64 + 0.5, 1.0)
+            .coords
+            .normalize()
     }
 }
 
@@ -84,13 +110,21 @@ pub struct NoiseModel {
 impl Default for NoiseModel {
     /// About 1 mm at half a metre, no dropout.
     fn default() -> Self {
-        Self { sigma_const: 0.0005, sigma_quadratic: 0.002, dropout: 0.0 }
+        Self {
+            sigma_const: 0.0005,
+            sigma_quadratic: 0.002,
+            dropout: 0.0,
+        }
     }
 }
 
 impl NoiseModel {
     pub fn none() -> Self {
-        Self { sigma_const: 0.0, sigma_quadratic: 0.0, dropout: 0.0 }
+        Self {
+            sigma_const: 0.0,
+            sigma_quadratic: 0.0,
+            dropout: 0.0,
+        }
     }
 
     fn sigma(&self, depth: f64) -> f64 {
@@ -112,7 +146,12 @@ pub struct CameraConfig {
 
 impl Default for CameraConfig {
     fn default() -> Self {
-        Self { intrinsics: Intrinsics::realsense_d415(), distance: [0.35, 0.6], noise: NoiseModel::default(), points: 1024 }
+        Self {
+            intrinsics: Intrinsics::realsense_d415(),
+            distance: [0.35, 0.6],
+            noise: NoiseModel::default(),
+            points: 1024,
+        }
     }
 }
 
@@ -121,10 +160,16 @@ impl CameraConfig {
         self.intrinsics.validate()?;
         let [lo, hi] = self.distance;
         if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi && hi <= 10.0) {
-            return Err(format!("camera distance {:?} must satisfy 0 < min <= max <= 10 m", self.distance));
+            return Err(format!(
+                "camera distance {:?} must satisfy 0 < min <= max <= 10 m",
+                self.distance
+            ));
         }
         let n = &self.noise;
-        if !(n.sigma_const >= 0.0 && n.sigma_quadratic >= 0.0 && n.sigma_const.is_finite() && n.sigma_quadratic.is_finite())
+        if !(n.sigma_const >= 0.0
+            && n.sigma_quadratic >= 0.0
+            && n.sigma_const.is_finite()
+            && n.sigma_quadratic.is_finite())
         {
             return Err("noise sigmas must be finite and non-negative".into());
         }
@@ -132,7 +177,10 @@ impl CameraConfig {
             return Err(format!("noise dropout {} must be in [0, 1)", n.dropout));
         }
         if self.points == 0 || self.points > 65536 {
-            return Err(format!("points per view {} must be in 1..=65536", self.points));
+            return Err(format!(
+                "points per view {} must be in 1..=65536",
+                self.points
+            ));
         }
         Ok(())
     }
@@ -141,20 +189,31 @@ impl CameraConfig {
 /// Pose of a camera at `eye` looking at `target`, as the transform from object
 /// coordinates to camera coordinates. `up` only fixes the roll (must not be parallel
 /// to the viewing direction).
-pub fn look_at(eye: &Point3<f64>, target: &Point3<f64>, up: &Vector3<f64>) -> Option<Isometry3<f64>> {
+pub fn look_at(
+    eye: &Point3<f64>,
+    target: &Point3<f64>,
+    up: &Vector3<f64>,
+) -> Option<Isometry3<f64>> {
     // The camera looks along its -z, so +z points from the target back to the eye.
     let z = (eye - target).try_normalize(1e-12)?;
     let x = up.cross(&z).try_normalize(1e-9)?;
     let y = z.cross(&x);
     let rot = Rotation3::from_basis_unchecked(&[x, y, z]);
-    let obj_from_cam = Isometry3::from_parts(Translation3::from(eye.coords), UnitQuaternion::from_rotation_matrix(&rot));
+    let obj_from_cam = Isometry3::from_parts(
+        Translation3::from(eye.coords),
+        UnitQuaternion::from_rotation_matrix(&rot),
+    );
     Some(obj_from_cam.inverse())
 }
 
 /// Every camera pixel's first surface hit, as camera-frame points (noise-free), in
 /// row-major pixel order. Only pixels whose ray can reach the object's bounding sphere
 /// are cast. Returns the points and the number of rays cast.
-pub fn render(object: &ObjectMesh, intrinsics: &Intrinsics, cam_from_obj: &Isometry3<f64>) -> (Vec<RenderedPixel>, usize) {
+pub fn render(
+    object: &ObjectMesh,
+    intrinsics: &Intrinsics,
+    cam_from_obj: &Isometry3<f64>,
+) -> (Vec<RenderedPixel>, usize) {
     let obj_from_cam = cam_from_obj.inverse();
     let (centre, radius) = object.bounding_sphere();
     let c_cam = cam_from_obj * centre.cast::<f64>();
@@ -191,7 +250,12 @@ pub fn render(object: &ObjectMesh, intrinsics: &Intrinsics, cam_from_obj: &Isome
             let d_obj = (obj_from_cam.rotation * d_cam).cast::<f32>();
             if let Some(hit) = object.cast(&Point3::from(eye), &d_obj, max_dist) {
                 let p_cam = Point3::from(d_cam * hit.distance as f64);
-                out.push(RenderedPixel { u, v, point: p_cam, normal_obj: hit.normal });
+                out.push(RenderedPixel {
+                    u,
+                    v,
+                    point: p_cam,
+                    normal_obj: hit.normal,
+                });
             }
         }
     }
@@ -231,7 +295,11 @@ impl View {
 
 /// A random camera pose around the object: direction uniform on the sphere, distance
 /// uniform in the configured range, random roll, aimed at the bounding-box centre.
-pub fn random_pose(object: &ObjectMesh, config: &CameraConfig, rng: &mut impl Rng) -> Isometry3<f64> {
+pub fn random_pose(
+    object: &ObjectMesh,
+    config: &CameraConfig,
+    rng: &mut impl Rng,
+) -> Isometry3<f64> {
     let (centre, _) = object.bounding_sphere();
     let target = centre.cast::<f64>();
     loop {
@@ -258,7 +326,12 @@ pub(crate) fn random_unit(rng: &mut impl Rng) -> Vector3<f64> {
 /// Renders one view from `cam_from_obj`: ray cast, noise, resampling to `points` by
 /// farthest point sampling (or, with fewer visible pixels, all pixels plus random
 /// repeats), centring. `None` when the object is not in the image.
-pub fn render_view(object: &ObjectMesh, config: &CameraConfig, cam_from_obj: &Isometry3<f64>, seed: u64) -> Option<View> {
+pub fn render_view(
+    object: &ObjectMesh,
+    config: &CameraConfig,
+    cam_from_obj: &Isometry3<f64>,
+    seed: u64,
+) -> Option<View> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (pixels, _) = render(object, &config.intrinsics, cam_from_obj);
     let noise = &config.noise;
@@ -270,7 +343,9 @@ pub fn render_view(object: &ObjectMesh, config: &CameraConfig, cam_from_obj: &Is
         let depth = -px.point.z;
         let sigma = noise.sigma(depth);
         let p = if sigma > 0.0 {
-            let n = Normal::new(0.0, sigma).expect("finite sigma").sample(&mut rng);
+            let n = Normal::new(0.0, sigma)
+                .expect("finite sigma")
+                .sample(&mut rng);
             // Noise moves the point along its pixel ray.
             px.point * ((depth + n) / depth)
         } else {
@@ -287,15 +362,28 @@ pub fn render_view(object: &ObjectMesh, config: &CameraConfig, cam_from_obj: &Is
         idx.push(rng.random_range(0..visible));
     }
     let chosen: Vec<Point3<f32>> = idx.iter().map(|&i| pts[i]).collect();
-    let centroid = chosen.iter().fold(Vector3::zeros(), |s, p| s + p.coords.cast::<f64>()) / chosen.len() as f64;
+    let centroid = chosen
+        .iter()
+        .fold(Vector3::zeros(), |s, p| s + p.coords.cast::<f64>())
+        / chosen.len() as f64;
     let c32 = centroid.cast::<f32>();
     let cloud = chosen.iter().map(|p| p - c32).collect();
-    Some(View { cloud, cam_from_obj: *cam_from_obj, centroid, visible_pixels: visible })
+    Some(View {
+        cloud,
+        cam_from_obj: *cam_from_obj,
+        centroid,
+        visible_pixels: visible,
+    })
 }
 
 /// `count` views from random poses, each from its own sub-seed so a view does not
 /// depend on how many came before it. Poses that miss the object are redrawn.
-pub fn random_views(object: &ObjectMesh, config: &CameraConfig, count: usize, seed: u64) -> Vec<View> {
+pub fn random_views(
+    object: &ObjectMesh,
+    config: &CameraConfig,
+    count: usize,
+    seed: u64,
+) -> Vec<View> {
     let mut views = Vec::with_capacity(count);
     let mut attempt = 0u64;
     while views.len() < count && attempt < 8 * count as u64 + 8 {
@@ -324,13 +412,20 @@ mod tests {
     fn project_unproject_round_trip_on_the_mesh() {
         let o = obj(ShapeKind::Mug, 1);
         let k = Intrinsics::kinect_v2();
-        let pose = look_at(&Point3::new(0.3, -0.4, 0.2), &Point3::origin(), &Vector3::z()).unwrap();
+        let pose = look_at(
+            &Point3::new(0.3, -0.4, 0.2),
+            &Point3::origin(),
+            &Vector3::z(),
+        )
+        .unwrap();
         let (pixels, rays) = render(&o, &k, &pose);
         assert!(pixels.len() > 200 && rays >= pixels.len());
         for px in pixels.iter().step_by(17) {
             let (u, v, d) = k.project(&px.point).unwrap();
             // The hit lies on its own pixel's ray through the pixel centre.
-            assert!((u - (px.u as f64 + 0.5)).abs() < 1e-6 && (v - (px.v as f64 + 0.5)).abs() < 1e-6);
+            assert!(
+                (u - (px.u as f64 + 0.5)).abs() < 1e-6 && (v - (px.v as f64 + 0.5)).abs() < 1e-6
+            );
             let back = k.unproject(u, v, d);
             assert!((back - px.point).norm() < 1e-9);
             // And on the mesh: the object-frame point is on the surface.
@@ -347,17 +442,32 @@ mod tests {
         let v_obj = o.mesh.vertices.iter().map(|v| v.cast::<f64>()).find(|v| {
             let pc = pose * v;
             let (u, vv, _) = k.project(&pc).unwrap();
-            pixels.iter().any(|px| px.u == u as u32 && px.v == vv as u32 && (px.point - pc).norm() < 2e-3)
+            pixels
+                .iter()
+                .any(|px| px.u == u as u32 && px.v == vv as u32 && (px.point - pc).norm() < 2e-3)
         });
         assert!(v_obj.is_some(), "some vertex is seen at its own pixel");
     }
 
     #[test]
     fn views_hold_only_visible_surface() {
-        for (kind, seed) in [(ShapeKind::Mug, 2), (ShapeKind::Torus, 1), (ShapeKind::Union, 5), (ShapeKind::Bowl, 3)] {
+        for (kind, seed) in [
+            (ShapeKind::Mug, 2),
+            (ShapeKind::Torus, 1),
+            (ShapeKind::Union, 5),
+            (ShapeKind::Bowl, 3),
+        ] {
             let o = obj(kind, seed);
-            let pose = look_at(&Point3::new(-0.2, 0.3, 0.35), &Point3::origin(), &Vector3::y()).unwrap();
-            let cfg = CameraConfig { noise: NoiseModel::none(), ..Default::default() };
+            let pose = look_at(
+                &Point3::new(-0.2, 0.3, 0.35),
+                &Point3::origin(),
+                &Vector3::y(),
+            )
+            .unwrap();
+            let cfg = CameraConfig {
+                noise: NoiseModel::none(),
+                ..Default::default()
+            };
             let view = render_view(&o, &cfg, &pose, 9).unwrap();
             assert_eq!(view.cloud.len(), 1024);
             let eye = pose.inverse().translation.vector;
@@ -370,7 +480,10 @@ mod tests {
                 let dist = to_eye.norm();
                 let dir = to_eye / dist;
                 let start = p_obj + dir * 1e-4;
-                assert!(o.cast(&start, &dir, dist).is_none(), "{kind:?}: a point is hidden behind the surface");
+                assert!(
+                    o.cast(&start, &dir, dist).is_none(),
+                    "{kind:?}: a point is hidden behind the surface"
+                );
             }
         }
     }
@@ -384,7 +497,8 @@ mod tests {
         assert_eq!(a, b);
         assert_eq!(a.len(), 3);
         for v in &a {
-            let mean = v.cloud.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / v.cloud.len() as f32;
+            let mean =
+                v.cloud.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / v.cloud.len() as f32;
             assert!(mean.norm() < 1e-5);
             assert!(v.visible_pixels > 100);
         }
@@ -393,8 +507,10 @@ mod tests {
 
     #[test]
     fn rejects_bad_configs() {
-        let mut c = CameraConfig::default();
-        c.distance = [0.5, 0.1];
+        let c = CameraConfig {
+            distance: [0.5, 0.1],
+            ..Default::default()
+        };
         assert!(c.validate().is_err());
         let mut c = CameraConfig::default();
         c.noise.dropout = 1.5;

@@ -48,7 +48,9 @@ pub enum DecidingStage {
 
 impl DecidingStage {
     pub fn from_code(c: u8) -> Option<Self> {
-        [Self::Analytic, Self::Physics, Self::Input, Self::Imported].into_iter().find(|s| *s as u8 == c)
+        [Self::Analytic, Self::Physics, Self::Input, Self::Imported]
+            .into_iter()
+            .find(|s| *s as u8 == c)
     }
 }
 
@@ -64,13 +66,25 @@ pub enum GraspSource {
 
 impl GraspSource {
     pub fn from_code(c: u8) -> Option<Self> {
-        [Self::Antipodal, Self::RandomNearSurface, Self::Imported].into_iter().find(|s| *s as u8 == c)
+        [Self::Antipodal, Self::RandomNearSurface, Self::Imported]
+            .into_iter()
+            .find(|s| *s as u8 == c)
     }
 }
 
 /// Verdict names by code, as stored in `grasp_verdict` (see `capgrasp_sim::Verdict`).
-pub const VERDICTS: [&str; 10] =
-    ["collision", "empty", "no_force_closure", "force_closure", "no_grip", "lost", "slipped", "held", "invalid", "imported"];
+pub const VERDICTS: [&str; 10] = [
+    "collision",
+    "empty",
+    "no_force_closure",
+    "force_closure",
+    "no_grip",
+    "lost",
+    "slipped",
+    "held",
+    "invalid",
+    "imported",
+];
 
 /// The `grasp_verdict` code of a verdict name; unknown names map to "invalid".
 pub fn verdict_code(name: &str) -> u8 {
@@ -126,28 +140,91 @@ impl ObjectData {
         z.insert("mesh_part_triangles", vec![counts.len()], Data::U32(counts));
         let m = self.grasps.len();
         let g = &self.grasps;
-        z.insert("grasp_quaternion", vec![m, 4], Data::F64(g.iter().flat_map(|g| quat_coords(&g.grasp.rotation)).collect()));
-        z.insert("grasp_position", vec![m, 3], Data::F64(g.iter().flat_map(|g| g.grasp.position_array()).collect()));
-        z.insert("grasp_success", vec![m], Data::U8(g.iter().map(|g| g.success as u8).collect()));
-        z.insert("grasp_stage", vec![m], Data::U8(g.iter().map(|g| g.stage as u8).collect()));
-        z.insert("grasp_verdict", vec![m], Data::U8(g.iter().map(|g| g.verdict).collect()));
-        z.insert("grasp_quality", vec![m], Data::F32(g.iter().map(|g| g.quality).collect()));
-        z.insert("grasp_source", vec![m], Data::U8(g.iter().map(|g| g.source as u8).collect()));
+        z.insert(
+            "grasp_quaternion",
+            vec![m, 4],
+            Data::F64(
+                g.iter()
+                    .flat_map(|g| quat_coords(&g.grasp.rotation))
+                    .collect(),
+            ),
+        );
+        z.insert(
+            "grasp_position",
+            vec![m, 3],
+            Data::F64(g.iter().flat_map(|g| g.grasp.position_array()).collect()),
+        );
+        z.insert(
+            "grasp_success",
+            vec![m],
+            Data::U8(g.iter().map(|g| g.success as u8).collect()),
+        );
+        z.insert(
+            "grasp_stage",
+            vec![m],
+            Data::U8(g.iter().map(|g| g.stage as u8).collect()),
+        );
+        z.insert(
+            "grasp_verdict",
+            vec![m],
+            Data::U8(g.iter().map(|g| g.verdict).collect()),
+        );
+        z.insert(
+            "grasp_quality",
+            vec![m],
+            Data::F32(g.iter().map(|g| g.quality).collect()),
+        );
+        z.insert(
+            "grasp_source",
+            vec![m],
+            Data::U8(g.iter().map(|g| g.source as u8).collect()),
+        );
         let v = self.views.len();
         let n = self.views.first().map_or(0, |w| w.cloud.len());
         z.insert(
             "view_points",
             vec![v, n, 3],
-            Data::F32(self.views.iter().flat_map(|w| w.cloud.iter().flat_map(|p| [p.x, p.y, p.z])).collect()),
+            Data::F32(
+                self.views
+                    .iter()
+                    .flat_map(|w| w.cloud.iter().flat_map(|p| [p.x, p.y, p.z]))
+                    .collect(),
+            ),
         );
-        z.insert("view_rotation", vec![v, 4], Data::F64(self.views.iter().flat_map(|w| quat_coords(&w.cam_from_obj.rotation)).collect()));
+        z.insert(
+            "view_rotation",
+            vec![v, 4],
+            Data::F64(
+                self.views
+                    .iter()
+                    .flat_map(|w| quat_coords(&w.cam_from_obj.rotation))
+                    .collect(),
+            ),
+        );
         let t = |w: &View| {
             let t = w.cam_from_obj.translation.vector;
             [t.x, t.y, t.z]
         };
-        z.insert("view_translation", vec![v, 3], Data::F64(self.views.iter().flat_map(t).collect()));
-        z.insert("view_centroid", vec![v, 3], Data::F64(self.views.iter().flat_map(|w| [w.centroid.x, w.centroid.y, w.centroid.z]).collect()));
-        z.insert("view_visible_pixels", vec![v], Data::U32(self.views.iter().map(|w| w.visible_pixels as u32).collect()));
+        z.insert(
+            "view_translation",
+            vec![v, 3],
+            Data::F64(self.views.iter().flat_map(t).collect()),
+        );
+        z.insert(
+            "view_centroid",
+            vec![v, 3],
+            Data::F64(
+                self.views
+                    .iter()
+                    .flat_map(|w| [w.centroid.x, w.centroid.y, w.centroid.z])
+                    .collect(),
+            ),
+        );
+        z.insert(
+            "view_visible_pixels",
+            vec![v],
+            Data::U32(self.views.iter().map(|w| w.visible_pixels as u32).collect()),
+        );
         z
     }
 
@@ -157,17 +234,28 @@ impl ObjectData {
         let f32s = |name: &str, cols: usize| -> Result<(usize, Vec<f32>), DatasetError> {
             let a = get(name)?;
             match &a.data {
-                Data::F32(v) if a.shape.len() >= 2 && *a.shape.last().unwrap() == cols || (cols == 1 && a.shape.len() == 1) => {
+                Data::F32(v)
+                    if a.shape.len() >= 2 && *a.shape.last().unwrap() == cols
+                        || (cols == 1 && a.shape.len() == 1) =>
+                {
                     Ok((a.shape[0], v.clone()))
                 }
-                _ => Err(bad(format!("{name} must be float32 with {cols} columns, found shape {:?}", a.shape))),
+                _ => Err(bad(format!(
+                    "{name} must be float32 with {cols} columns, found shape {:?}",
+                    a.shape
+                ))),
             }
         };
         let f64s = |name: &str, cols: usize| -> Result<(usize, Vec<f64>), DatasetError> {
             let a = get(name)?;
             match &a.data {
-                Data::F64(v) if a.shape.len() == 2 && a.shape[1] == cols => Ok((a.shape[0], v.clone())),
-                _ => Err(bad(format!("{name} must be float64 of shape (n, {cols}), found {:?}", a.shape))),
+                Data::F64(v) if a.shape.len() == 2 && a.shape[1] == cols => {
+                    Ok((a.shape[0], v.clone()))
+                }
+                _ => Err(bad(format!(
+                    "{name} must be float64 of shape (n, {cols}), found {:?}",
+                    a.shape
+                ))),
             }
         };
         let u8s = |name: &str| -> Result<Vec<u8>, DatasetError> {
@@ -186,10 +274,15 @@ impl ObjectData {
         let (_, verts) = f32s("mesh_vertices", 3)?;
         let tris = u32s("mesh_triangles")?;
         let counts = u32s("mesh_part_triangles")?;
-        let vertices: Vec<Point3<f32>> = verts.chunks_exact(3).map(|c| Point3::new(c[0], c[1], c[2])).collect();
+        let vertices: Vec<Point3<f32>> = verts
+            .chunks_exact(3)
+            .map(|c| Point3::new(c[0], c[1], c[2]))
+            .collect();
         let triangles: Vec<[u32; 3]> = tris.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
         if counts.iter().map(|&c| c as usize).sum::<usize>() != triangles.len() {
-            return Err(bad("mesh_part_triangles does not add up to the triangle count".into()));
+            return Err(bad(
+                "mesh_part_triangles does not add up to the triangle count".into(),
+            ));
         }
         let mut parts = Vec::new();
         let mut start = 0usize;
@@ -198,7 +291,12 @@ impl ObjectData {
             start += c as usize;
             // Each part's vertices are a contiguous range.
             let lo = part_tris.iter().flatten().copied().min().unwrap_or(0);
-            let hi = part_tris.iter().flatten().copied().max().map_or(0, |m| m + 1);
+            let hi = part_tris
+                .iter()
+                .flatten()
+                .copied()
+                .max()
+                .map_or(0, |m| m + 1);
             if hi as usize > vertices.len() {
                 return Err(bad("a triangle refers to a missing vertex".into()));
             }
@@ -215,26 +313,44 @@ impl ObjectData {
         let verdict = u8s("grasp_verdict")?;
         let (_, quality) = f32s("grasp_quality", 1)?;
         let source = u8s("grasp_source")?;
-        if [m2, success.len(), stage.len(), verdict.len(), quality.len(), source.len()].iter().any(|&k| k != m) {
+        if [
+            m2,
+            success.len(),
+            stage.len(),
+            verdict.len(),
+            quality.len(),
+            source.len(),
+        ]
+        .iter()
+        .any(|&k| k != m)
+        {
             return Err(bad("the grasp arrays have different lengths".into()));
         }
         let mut grasps = Vec::with_capacity(m);
         for i in 0..m {
-            let rot = quat_from(&q[4 * i..4 * i + 4]).ok_or_else(|| bad(format!("grasp {i} has a non-unit quaternion")))?;
+            let rot = quat_from(&q[4 * i..4 * i + 4])
+                .ok_or_else(|| bad(format!("grasp {i} has a non-unit quaternion")))?;
             grasps.push(LabelledGrasp {
                 grasp: Grasp::new(rot, Vector3::new(p[3 * i], p[3 * i + 1], p[3 * i + 2])),
                 success: success[i] != 0,
-                stage: DecidingStage::from_code(stage[i]).ok_or_else(|| bad(format!("grasp {i}: unknown stage {}", stage[i])))?,
+                stage: DecidingStage::from_code(stage[i])
+                    .ok_or_else(|| bad(format!("grasp {i}: unknown stage {}", stage[i])))?,
                 verdict: verdict[i],
                 quality: quality[i],
-                source: GraspSource::from_code(source[i]).ok_or_else(|| bad(format!("grasp {i}: unknown source {}", source[i])))?,
+                source: GraspSource::from_code(source[i])
+                    .ok_or_else(|| bad(format!("grasp {i}: unknown source {}", source[i])))?,
             });
         }
         // Views.
         let pts = get("view_points")?;
         let (v, n, cloud) = match (&pts.data, pts.shape.as_slice()) {
             (Data::F32(c), [v, n, 3]) => (*v, *n, c),
-            _ => return Err(bad(format!("view_points must be float32 of shape (V, N, 3), found {:?}", pts.shape))),
+            _ => {
+                return Err(bad(format!(
+                    "view_points must be float32 of shape (V, N, 3), found {:?}",
+                    pts.shape
+                )));
+            }
         };
         let (v1, rot) = f64s("view_rotation", 4)?;
         let (v2, tr) = f64s("view_translation", 3)?;
@@ -245,31 +361,50 @@ impl ObjectData {
         }
         let mut views = Vec::with_capacity(v);
         for i in 0..v {
-            let r = quat_from(&rot[4 * i..4 * i + 4]).ok_or_else(|| bad(format!("view {i} has a non-unit rotation")))?;
+            let r = quat_from(&rot[4 * i..4 * i + 4])
+                .ok_or_else(|| bad(format!("view {i} has a non-unit rotation")))?;
             let t = Translation3::new(tr[3 * i], tr[3 * i + 1], tr[3 * i + 2]);
             views.push(View {
-                cloud: cloud[3 * n * i..3 * n * (i + 1)].chunks_exact(3).map(|c| Point3::new(c[0], c[1], c[2])).collect(),
+                cloud: cloud[3 * n * i..3 * n * (i + 1)]
+                    .chunks_exact(3)
+                    .map(|c| Point3::new(c[0], c[1], c[2]))
+                    .collect(),
                 cam_from_obj: Isometry3::from_parts(t, r),
                 centroid: Vector3::new(cen[3 * i], cen[3 * i + 1], cen[3 * i + 2]),
                 visible_pixels: visible[i] as usize,
             });
         }
-        Ok(Self { parts, grasps, views })
+        Ok(Self {
+            parts,
+            grasps,
+            views,
+        })
     }
 
     /// Writes the object file atomically: a temporary file in the same folder, then a rename.
     pub fn write(&self, path: &Path) -> Result<(), DatasetError> {
         let tmp = path.with_extension("npz.partial");
         let file = std::fs::File::create(&tmp).map_err(|e| DatasetError::io(&tmp, e))?;
-        let w = self.to_npz().write_to(std::io::BufWriter::new(file)).map_err(|e| DatasetError::Npz { path: tmp.display().to_string(), source: e })?;
-        let file = w.into_inner().map_err(|e| DatasetError::io(&tmp, e.into_error()))?;
+        let w = self
+            .to_npz()
+            .write_to(std::io::BufWriter::new(file))
+            .map_err(|e| DatasetError::Npz {
+                path: tmp.display().to_string(),
+                source: e,
+            })?;
+        let file = w
+            .into_inner()
+            .map_err(|e| DatasetError::io(&tmp, e.into_error()))?;
         file.sync_all().map_err(|e| DatasetError::io(&tmp, e))?;
         std::fs::rename(&tmp, path).map_err(|e| DatasetError::io(path, e))
     }
 
     pub fn read(path: &Path) -> Result<Self, DatasetError> {
         let file = std::fs::File::open(path).map_err(|e| DatasetError::io(path, e))?;
-        let z = Npz::read_from(std::io::BufReader::new(file)).map_err(|e| DatasetError::Npz { path: path.display().to_string(), source: e })?;
+        let z = Npz::read_from(std::io::BufReader::new(file)).map_err(|e| DatasetError::Npz {
+            path: path.display().to_string(),
+            source: e,
+        })?;
         Self::from_npz(&z, path)
     }
 }
@@ -324,18 +459,31 @@ impl Manifest {
     pub fn read(dir: &Path) -> Result<Self, DatasetError> {
         let path = dir.join("manifest.json");
         let text = std::fs::read_to_string(&path).map_err(|e| DatasetError::io(&path, e))?;
-        let m: Manifest = serde_json::from_str(&text).map_err(|e| DatasetError::format(&path, e.to_string()))?;
+        let m: Manifest =
+            serde_json::from_str(&text).map_err(|e| DatasetError::format(&path, e.to_string()))?;
         if m.format != "capgrasp-dataset" {
-            return Err(DatasetError::format(&path, format!("format is {:?}, not \"capgrasp-dataset\"", m.format)));
+            return Err(DatasetError::format(
+                &path,
+                format!("format is {:?}, not \"capgrasp-dataset\"", m.format),
+            ));
         }
         if m.format_version != FORMAT_VERSION {
-            return Err(DatasetError::format(&path, format!("format version {} is not supported (this reader: {FORMAT_VERSION})", m.format_version)));
+            return Err(DatasetError::format(
+                &path,
+                format!(
+                    "format version {} is not supported (this reader: {FORMAT_VERSION})",
+                    m.format_version
+                ),
+            ));
         }
         Ok(m)
     }
 
     pub fn write(&self, dir: &Path) -> Result<(), DatasetError> {
-        write_json_atomic(&dir.join("manifest.json"), &serde_json::to_value(self).expect("manifest serialises"))
+        write_json_atomic(
+            &dir.join("manifest.json"),
+            &serde_json::to_value(self).expect("manifest serialises"),
+        )
     }
 
     pub fn split(&self, split: Split) -> impl Iterator<Item = &ObjectEntry> {
@@ -343,7 +491,10 @@ impl Manifest {
     }
 }
 
-pub(crate) fn write_json_atomic(path: &Path, value: &serde_json::Value) -> Result<(), DatasetError> {
+pub(crate) fn write_json_atomic(
+    path: &Path,
+    value: &serde_json::Value,
+) -> Result<(), DatasetError> {
     let tmp = path.with_extension("json.partial");
     let text = serde_json::to_string_pretty(value).expect("json serialises");
     std::fs::write(&tmp, text + "\n").map_err(|e| DatasetError::io(&tmp, e))?;
@@ -358,7 +509,10 @@ pub struct Dataset {
 
 impl Dataset {
     pub fn open(root: &Path) -> Result<Self, DatasetError> {
-        Ok(Self { root: root.to_path_buf(), manifest: Manifest::read(root)? })
+        Ok(Self {
+            root: root.to_path_buf(),
+            manifest: Manifest::read(root)?,
+        })
     }
 
     /// Reads one object's data.
@@ -368,6 +522,9 @@ impl Dataset {
 
     /// Entries whose object file exists (generation may still be running).
     pub fn completed(&self) -> impl Iterator<Item = &ObjectEntry> {
-        self.manifest.objects.iter().filter(|e| e.file(&self.root).is_file())
+        self.manifest
+            .objects
+            .iter()
+            .filter(|e| e.file(&self.root).is_file())
     }
 }

@@ -15,7 +15,10 @@ use capgrasp_models::task::{Cancelled, Task};
 use crate::antipodal::{antipodal_grasps_with, random_grasps_near};
 use crate::camera::random_views;
 use crate::error::DatasetError;
-use crate::format::{DecidingStage, GraspSource, LabelledGrasp, Manifest, ObjectData, ObjectEntry, FORMAT_VERSION, verdict_code};
+use crate::format::{
+    DecidingStage, FORMAT_VERSION, GraspSource, LabelledGrasp, Manifest, ObjectData, ObjectEntry,
+    verdict_code,
+};
 use crate::mesh::ObjectMesh;
 use crate::recipe::{Excluded, Recipe};
 use crate::seeds;
@@ -48,7 +51,8 @@ impl Task for ObjectTask<'_> {
     fn progress(&self, fraction: f64, message: &str) {
         let done = self.done.load(Ordering::Relaxed) as f64;
         let f = ((done + fraction.clamp(0.0, 1.0) * 0.9) / self.total as f64).min(1.0);
-        self.parent.progress(f, &format!("{}: {message}", self.name));
+        self.parent
+            .progress(f, &format!("{}: {message}", self.name));
     }
 
     fn is_cancelled(&self) -> bool {
@@ -61,20 +65,40 @@ pub fn candidates(object: &ObjectMesh, recipe: &Recipe, seed: u64) -> Vec<(Grasp
     let gripper = &recipe.evaluator.gripper;
     let n = recipe.grasps_per_object;
     let want = (n as f64 * recipe.antipodal_fraction).round() as usize;
-    let anti = antipodal_grasps_with(object, gripper, want, seeds::mix(seed, 1), &recipe.antipodal);
-    let mut out: Vec<(Grasp, GraspSource)> = anti.into_iter().map(|a| (a.grasp, GraspSource::Antipodal)).collect();
+    let anti = antipodal_grasps_with(
+        object,
+        gripper,
+        want,
+        seeds::mix(seed, 1),
+        &recipe.antipodal,
+    );
+    let mut out: Vec<(Grasp, GraspSource)> = anti
+        .into_iter()
+        .map(|a| (a.grasp, GraspSource::Antipodal))
+        .collect();
     let rest = n - out.len();
     out.extend(
-        random_grasps_near(object, gripper, rest, recipe.negative_radius, seeds::mix(seed, 2))
-            .into_iter()
-            .map(|g| (g, GraspSource::RandomNearSurface)),
+        random_grasps_near(
+            object,
+            gripper,
+            rest,
+            recipe.negative_radius,
+            seeds::mix(seed, 2),
+        )
+        .into_iter()
+        .map(|g| (g, GraspSource::RandomNearSurface)),
     );
     out
 }
 
 /// The simulator's view of an object.
 pub fn sim_object(object: &ObjectMesh) -> Result<capgrasp_sim::ObjectMesh, DatasetError> {
-    let verts: Vec<Point3<f64>> = object.mesh.vertices.iter().map(|v| v.cast::<f64>()).collect();
+    let verts: Vec<Point3<f64>> = object
+        .mesh
+        .vertices
+        .iter()
+        .map(|v| v.cast::<f64>())
+        .collect();
     capgrasp_sim::ObjectMesh::new(verts, object.mesh.triangles.clone())
         .map_err(|e| DatasetError::BadInput(format!("the simulator rejects the mesh: {e}")))
 }
@@ -93,7 +117,10 @@ pub fn label(
         .iter()
         .zip(outcomes)
         .map(|((g, source), o)| {
-            let verdict = serde_json::to_value(o.verdict).ok().and_then(|v| v.as_str().map(verdict_code)).unwrap_or(8);
+            let verdict = serde_json::to_value(o.verdict)
+                .ok()
+                .and_then(|v| v.as_str().map(verdict_code))
+                .unwrap_or(8);
             LabelledGrasp {
                 grasp: *g,
                 success: o.success,
@@ -111,7 +138,11 @@ pub fn label(
 }
 
 /// Makes one object's data: load, candidates, labels, views.
-pub fn make_object(entry: &ObjectEntry, recipe: &Recipe, task: &dyn Task) -> Result<ObjectData, DatasetError> {
+pub fn make_object(
+    entry: &ObjectEntry,
+    recipe: &Recipe,
+    task: &dyn Task,
+) -> Result<ObjectData, DatasetError> {
     let object = entry.source.load()?;
     let cands = candidates(&object, recipe, entry.seed);
     let mut config = recipe.evaluator.clone();
@@ -119,8 +150,17 @@ pub fn make_object(entry: &ObjectEntry, recipe: &Recipe, task: &dyn Task) -> Res
     config.stage = entry.label_stage;
     let grasps = label(&object, &cands, &config, task)?;
     task.checkpoint(0.95, "rendering views")?;
-    let views = random_views(&object, &recipe.camera, recipe.views_per_object, seeds::mix(entry.seed, 4));
-    Ok(ObjectData { parts: object.parts.clone(), grasps, views })
+    let views = random_views(
+        &object,
+        &recipe.camera,
+        recipe.views_per_object,
+        seeds::mix(entry.seed, 4),
+    );
+    Ok(ObjectData {
+        parts: object.parts.clone(),
+        grasps,
+        views,
+    })
 }
 
 /// The manifest a recipe gives.
@@ -142,20 +182,29 @@ pub fn manifest_for(recipe: &Recipe, objects: Vec<ObjectEntry>) -> Manifest {
 /// holding another recipe's dataset is refused. Each object file is written atomically,
 /// so a cancelled or killed run leaves only complete objects. The result is the same
 /// for a recipe whatever the number of threads or interruptions.
-pub fn generate(recipe: &Recipe, out_dir: &Path, task: &dyn Task) -> Result<GenerateReport, DatasetError> {
+pub fn generate(
+    recipe: &Recipe,
+    out_dir: &Path,
+    task: &dyn Task,
+) -> Result<GenerateReport, DatasetError> {
     let start = Instant::now();
     recipe.validate()?;
     task.checkpoint(0.0, "listing objects")?;
     let (entries, excluded) = recipe.expand()?;
     if entries.is_empty() {
-        return Err(DatasetError::BadInput("the recipe selects no usable objects".into()));
+        return Err(DatasetError::BadInput(
+            "the recipe selects no usable objects".into(),
+        ));
     }
     let manifest = manifest_for(recipe, entries);
     let objects_dir = out_dir.join("objects");
     std::fs::create_dir_all(&objects_dir).map_err(|e| DatasetError::io(&objects_dir, e))?;
     if out_dir.join("manifest.json").is_file() {
         let old = Manifest::read(out_dir)?;
-        if old.recipe != manifest.recipe || old.objects != manifest.objects || old.generator_version != manifest.generator_version {
+        if old.recipe != manifest.recipe
+            || old.objects != manifest.objects
+            || old.generator_version != manifest.generator_version
+        {
             return Err(DatasetError::RecipeMismatch(out_dir.display().to_string()));
         }
     } else {
@@ -173,18 +222,27 @@ pub fn generate(recipe: &Recipe, out_dir: &Path, task: &dyn Task) -> Result<Gene
         .collect();
     let skipped = total - todo.len();
     let done = AtomicUsize::new(skipped);
-    task.checkpoint(skipped as f64 / total as f64, &format!("{skipped} of {total} objects already done"))?;
-    todo.par_iter().try_for_each(|entry| -> Result<(), DatasetError> {
-        if task.is_cancelled() {
-            return Err(Cancelled.into());
-        }
-        let sub = ObjectTask { parent: task, done: &done, total, name: &entry.name };
-        let data = make_object(entry, recipe, &sub)?;
-        data.write(&entry.file(out_dir))?;
-        let d = done.fetch_add(1, Ordering::Relaxed) + 1;
-        task.checkpoint(d as f64 / total as f64, &format!("{d}/{total} objects"))?;
-        Ok(())
-    })?;
+    task.checkpoint(
+        skipped as f64 / total as f64,
+        &format!("{skipped} of {total} objects already done"),
+    )?;
+    todo.par_iter()
+        .try_for_each(|entry| -> Result<(), DatasetError> {
+            if task.is_cancelled() {
+                return Err(Cancelled.into());
+            }
+            let sub = ObjectTask {
+                parent: task,
+                done: &done,
+                total,
+                name: &entry.name,
+            };
+            let data = make_object(entry, recipe, &sub)?;
+            data.write(&entry.file(out_dir))?;
+            let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+            task.checkpoint(d as f64 / total as f64, &format!("{d}/{total} objects"))?;
+            Ok(())
+        })?;
     task.checkpoint(1.0, "computing statistics")?;
     let stats = stats::compute(out_dir, &manifest)?;
     stats::write(out_dir, &stats)?;

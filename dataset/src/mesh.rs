@@ -20,7 +20,11 @@ pub enum MeshError {
     #[error("the mesh has no triangles")]
     Empty,
     #[error("triangle {triangle} refers to vertex {index} but the mesh has {count} vertices")]
-    IndexOutOfRange { triangle: usize, index: u32, count: usize },
+    IndexOutOfRange {
+        triangle: usize,
+        index: u32,
+        count: usize,
+    },
     #[error("vertex {0} has a non-finite coordinate")]
     NonFinite(usize),
     #[error("the mesh is not closed: edge ({0}, {1}) borders {2} triangle(s) instead of 2")]
@@ -42,7 +46,10 @@ pub struct Mesh {
 
 impl Mesh {
     pub fn new(vertices: Vec<Point3<f32>>, triangles: Vec<[u32; 3]>) -> Result<Self, MeshError> {
-        let m = Self { vertices, triangles };
+        let m = Self {
+            vertices,
+            triangles,
+        };
         m.check_indices()?;
         Ok(m)
     }
@@ -52,13 +59,21 @@ impl Mesh {
         if self.triangles.is_empty() {
             return Err(MeshError::Empty);
         }
-        if let Some(i) = self.vertices.iter().position(|v| !v.iter().all(|c| c.is_finite())) {
+        if let Some(i) = self
+            .vertices
+            .iter()
+            .position(|v| !v.iter().all(|c| c.is_finite()))
+        {
             return Err(MeshError::NonFinite(i));
         }
         let count = self.vertices.len();
         for (t, tri) in self.triangles.iter().enumerate() {
             if let Some(&index) = tri.iter().find(|&&i| i as usize >= count) {
-                return Err(MeshError::IndexOutOfRange { triangle: t, index, count });
+                return Err(MeshError::IndexOutOfRange {
+                    triangle: t,
+                    index,
+                    count,
+                });
             }
         }
         Ok(())
@@ -118,7 +133,7 @@ impl Mesh {
             }
         }
         let v = self.signed_volume();
-        if !(v > 0.0) {
+        if v.is_nan() || v <= 0.0 {
             return Err(MeshError::NoVolume(v));
         }
         Ok(())
@@ -163,7 +178,10 @@ impl Mesh {
             .map(|t| t.map(|i| remap[i as usize]))
             .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
             .collect();
-        Mesh { vertices, triangles }
+        Mesh {
+            vertices,
+            triangles,
+        }
     }
 
     /// The mesh moved by `iso` (applied after scaling by `scale`).
@@ -182,15 +200,24 @@ impl Mesh {
     pub fn append(&mut self, other: &Mesh) {
         let off = self.vertices.len() as u32;
         self.vertices.extend_from_slice(&other.vertices);
-        self.triangles.extend(other.triangles.iter().map(|t| t.map(|i| i + off)));
+        self.triangles
+            .extend(other.triangles.iter().map(|t| t.map(|i| i + off)));
     }
 
     /// A parry3d triangle mesh with a BVH. `oriented` adds the pseudo-normals that
     /// make `contains_point` answer for the solid.
     pub fn to_parry(&self, oriented: bool) -> Result<TriMesh, MeshError> {
         self.check_indices()?;
-        let verts: Vec<PVec> = self.vertices.iter().map(|v| PVec::new(v.x, v.y, v.z)).collect();
-        let flags = if oriented { TriMeshFlags::ORIENTED } else { TriMeshFlags::empty() };
+        let verts: Vec<PVec> = self
+            .vertices
+            .iter()
+            .map(|v| PVec::new(v.x, v.y, v.z))
+            .collect();
+        let flags = if oriented {
+            TriMeshFlags::ORIENTED
+        } else {
+            TriMeshFlags::empty()
+        };
         TriMesh::with_flags(verts, self.triangles.clone(), flags)
             .map_err(|e| MeshError::Collision(e.to_string()))
     }
@@ -229,12 +256,20 @@ impl ObjectMesh {
             mesh.append(p);
         }
         let part_shapes = if parts.len() > 1 {
-            parts.iter().map(|p| p.to_parry(true)).collect::<Result<Vec<_>, _>>()?
+            parts
+                .iter()
+                .map(|p| p.to_parry(true))
+                .collect::<Result<Vec<_>, _>>()?
         } else {
             Vec::new()
         };
         let whole = mesh.to_parry(parts.len() == 1)?;
-        Ok(Self { mesh, parts, whole, part_shapes })
+        Ok(Self {
+            mesh,
+            parts,
+            whole,
+            part_shapes,
+        })
     }
 
     /// A single-part object from any mesh, without requiring it to be closed (file
@@ -249,14 +284,24 @@ impl ObjectMesh {
 
     /// First surface hit along a ray (`dir` unit), within `max_dist`.
     pub fn cast(&self, origin: &Point3<f32>, dir: &Vector3<f32>, max_dist: f32) -> Option<Hit> {
-        let ray = Ray::new(PVec::new(origin.x, origin.y, origin.z), PVec::new(dir.x, dir.y, dir.z));
-        let hit = self.whole.cast_local_ray_and_get_normal(&ray, max_dist, false)?;
+        let ray = Ray::new(
+            PVec::new(origin.x, origin.y, origin.z),
+            PVec::new(dir.x, dir.y, dir.z),
+        );
+        let hit = self
+            .whole
+            .cast_local_ray_and_get_normal(&ray, max_dist, false)?;
         let point = origin + dir * hit.time_of_impact;
         let n = Vector3::new(hit.normal.x, hit.normal.y, hit.normal.z);
         // Ray casts on a non-solid trimesh report the normal facing the ray; use the
         // triangle's own (outward) normal instead.
         let normal = self.triangle_normal(hit.subshape as usize).unwrap_or(n);
-        Some(Hit { distance: hit.time_of_impact, point, normal, triangle: hit.subshape as usize })
+        Some(Hit {
+            distance: hit.time_of_impact,
+            point,
+            normal,
+            triangle: hit.subshape as usize,
+        })
     }
 
     /// Outward unit normal of triangle `t` of [`Self::mesh`].
@@ -306,7 +351,12 @@ impl ObjectMesh {
     pub fn bounding_sphere(&self) -> (Point3<f32>, f32) {
         let (lo, hi) = self.mesh.bounds();
         let c = nalgebra::center(&lo, &hi);
-        let r = self.mesh.vertices.iter().map(|v| (v - c).norm()).fold(0.0f32, f32::max);
+        let r = self
+            .mesh
+            .vertices
+            .iter()
+            .map(|v| (v - c).norm())
+            .fold(0.0f32, f32::max);
         (c, r)
     }
 }
@@ -332,10 +382,16 @@ mod tests {
         assert!((m.signed_volume() - 1.0 / 6.0).abs() < 1e-9);
         let mut f = m.clone();
         f.flip();
-        assert!(matches!(f.check_closed_oriented(), Err(MeshError::NoVolume(_))));
+        assert!(matches!(
+            f.check_closed_oriented(),
+            Err(MeshError::NoVolume(_))
+        ));
         let mut open = m.clone();
         open.triangles.pop();
-        assert!(matches!(open.check_closed_oriented(), Err(MeshError::NotClosed(..))));
+        assert!(matches!(
+            open.check_closed_oriented(),
+            Err(MeshError::NotClosed(..))
+        ));
         let mut bad = m.clone();
         bad.triangles[0] = [0, 1, 2];
         assert!(bad.check_closed_oriented().is_err());
@@ -351,7 +407,8 @@ mod tests {
         let mut soup = Mesh::default();
         for t in &m.triangles {
             let base = soup.vertices.len() as u32;
-            soup.vertices.extend(t.iter().map(|&i| m.vertices[i as usize]));
+            soup.vertices
+                .extend(t.iter().map(|&i| m.vertices[i as usize]));
             soup.triangles.push([base, base + 1, base + 2]);
         }
         assert!(soup.check_closed_oriented().is_err());
@@ -369,7 +426,9 @@ mod tests {
         assert!((hit.distance - 1.0).abs() < 1e-5);
         assert!((hit.normal - -Vector3::z()).norm() < 1e-5);
         // From inside, the exit face normal still points outward.
-        let hit = o.cast(&Point3::new(0.1, 0.1, 0.1), &-Vector3::z(), 10.0).unwrap();
+        let hit = o
+            .cast(&Point3::new(0.1, 0.1, 0.1), &-Vector3::z(), 10.0)
+            .unwrap();
         assert!((hit.normal - -Vector3::z()).norm() < 1e-5);
         assert!(o.contains(&Point3::new(0.1, 0.1, 0.1)));
         assert!(!o.contains(&Point3::new(1.0, 1.0, 1.0)));

@@ -67,7 +67,11 @@ impl Data {
 
     fn from_bytes(descr: &str, b: &[u8]) -> Option<Self> {
         fn chunks<const N: usize, T>(b: &[u8], f: fn([u8; N]) -> T) -> Option<Vec<T>> {
-            (b.len() % N == 0).then(|| b.chunks_exact(N).map(|c| f(c.try_into().expect("exact chunk"))).collect())
+            b.len().is_multiple_of(N).then(|| {
+                b.chunks_exact(N)
+                    .map(|c| f(c.try_into().expect("exact chunk")))
+                    .collect()
+            })
         }
         Some(match descr {
             "<f4" => Data::F32(chunks(b, f32::from_le_bytes)?),
@@ -89,7 +93,11 @@ pub struct Array {
 
 impl Array {
     pub fn new(shape: Vec<usize>, data: Data) -> Self {
-        debug_assert_eq!(shape.iter().product::<usize>(), data.len(), "shape matches data");
+        debug_assert_eq!(
+            shape.iter().product::<usize>(),
+            data.len(),
+            "shape matches data"
+        );
         Self { shape, data }
     }
 
@@ -98,9 +106,19 @@ impl Array {
         let shape = match self.shape.len() {
             0 => "()".to_string(),
             1 => format!("({},)", self.shape[0]),
-            _ => format!("({})", self.shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")),
+            _ => format!(
+                "({})",
+                self.shape
+                    .iter()
+                    .map(|d| d.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
         };
-        let mut header = format!("{{'descr': '{}', 'fortran_order': False, 'shape': {shape}, }}", self.data.descr());
+        let mut header = format!(
+            "{{'descr': '{}', 'fortran_order': False, 'shape': {shape}, }}",
+            self.data.descr()
+        );
         // Magic (6) + version (2) + length (2) + header, padded to 64 bytes, ending in \n.
         let total = 10 + header.len() + 1;
         header.push_str(&" ".repeat((64 - total % 64) % 64));
@@ -114,7 +132,10 @@ impl Array {
     }
 
     pub fn from_npy(name: &str, b: &[u8]) -> Result<Self, NpzError> {
-        let bad = |reason: &str| NpzError::Array { name: name.to_string(), reason: reason.to_string() };
+        let bad = |reason: &str| NpzError::Array {
+            name: name.to_string(),
+            reason: reason.to_string(),
+        };
         if b.len() < 10 || &b[..6] != b"\x93NUMPY" {
             return Err(bad("not an .npy array"));
         }
@@ -123,19 +144,25 @@ impl Array {
             2 | 3 if b.len() >= 12 => (u32::from_le_bytes([b[8], b[9], b[10], b[11]]) as usize, 12),
             _ => return Err(bad("unsupported .npy version")),
         };
-        let header = b.get(start..start + hlen).ok_or_else(|| bad("truncated header"))?;
+        let header = b
+            .get(start..start + hlen)
+            .ok_or_else(|| bad("truncated header"))?;
         let header = std::str::from_utf8(header).map_err(|_| bad("header is not text"))?;
         let field = |key: &str| -> Option<&str> {
             let i = header.find(&format!("'{key}'"))? + key.len() + 2;
             let rest = header[i..].trim_start().strip_prefix(':')?.trim_start();
             Some(rest)
         };
-        let descr = field("descr").and_then(|r| r.strip_prefix('\'')).and_then(|r| r.split('\'').next());
+        let descr = field("descr")
+            .and_then(|r| r.strip_prefix('\''))
+            .and_then(|r| r.split('\'').next());
         let descr = descr.ok_or_else(|| bad("no descr in header"))?;
         if field("fortran_order").is_some_and(|r| r.starts_with("True")) {
             return Err(bad("Fortran-order arrays are not supported"));
         }
-        let shape_txt = field("shape").and_then(|r| r.strip_prefix('(')).and_then(|r| r.split(')').next());
+        let shape_txt = field("shape")
+            .and_then(|r| r.strip_prefix('('))
+            .and_then(|r| r.split(')').next());
         let shape_txt = shape_txt.ok_or_else(|| bad("no shape in header"))?;
         let shape = shape_txt
             .split(',')
@@ -144,7 +171,8 @@ impl Array {
             .map(|s| s.parse::<usize>())
             .collect::<Result<Vec<_>, _>>()
             .map_err(|_| bad("bad shape"))?;
-        let data = Data::from_bytes(descr, &b[start + hlen..]).ok_or_else(|| bad(&format!("unsupported or truncated element type {descr}")))?;
+        let data = Data::from_bytes(descr, &b[start + hlen..])
+            .ok_or_else(|| bad(&format!("unsupported or truncated element type {descr}")))?;
         if shape.iter().product::<usize>() != data.len() {
             return Err(bad("data length does not match the shape"));
         }
@@ -160,11 +188,14 @@ pub struct Npz {
 
 impl Npz {
     pub fn insert(&mut self, name: &str, shape: Vec<usize>, data: Data) {
-        self.arrays.insert(name.to_string(), Array::new(shape, data));
+        self.arrays
+            .insert(name.to_string(), Array::new(shape, data));
     }
 
     pub fn get(&self, name: &str) -> Result<&Array, NpzError> {
-        self.arrays.get(name).ok_or_else(|| NpzError::Missing(name.to_string()))
+        self.arrays
+            .get(name)
+            .ok_or_else(|| NpzError::Missing(name.to_string()))
     }
 
     pub fn write_to<W: Write + Seek>(&self, w: W) -> Result<W, NpzError> {
@@ -185,7 +216,9 @@ impl Npz {
         for i in 0..z.len() {
             let mut f = z.by_index(i)?;
             let full = f.name()?.to_string();
-            let Some(name) = full.strip_suffix(".npy").map(str::to_string) else { continue };
+            let Some(name) = full.strip_suffix(".npy").map(str::to_string) else {
+                continue;
+            };
             let mut bytes = Vec::with_capacity(f.size() as usize);
             f.read_to_end(&mut bytes)?;
             arrays.insert(name.clone(), Array::from_npy(&name, &bytes)?);
@@ -201,12 +234,19 @@ mod tests {
     #[test]
     fn npz_round_trip() {
         let mut n = Npz::default();
-        n.insert("a", vec![2, 3], Data::F32(vec![1.0, -2.5, 3.0, f32::MIN_POSITIVE, 5.0, 6.0]));
+        n.insert(
+            "a",
+            vec![2, 3],
+            Data::F32(vec![1.0, -2.5, 3.0, f32::MIN_POSITIVE, 5.0, 6.0]),
+        );
         n.insert("b", vec![4], Data::U8(vec![0, 1, 2, 255]));
         n.insert("c", vec![1, 1], Data::F64(vec![std::f64::consts::PI]));
         n.insert("d", vec![0, 3], Data::U32(vec![]));
         n.insert("e", vec![], Data::I64(vec![-7]));
-        let buf = n.write_to(std::io::Cursor::new(Vec::new())).unwrap().into_inner();
+        let buf = n
+            .write_to(std::io::Cursor::new(Vec::new()))
+            .unwrap()
+            .into_inner();
         let back = Npz::read_from(std::io::Cursor::new(buf)).unwrap();
         assert_eq!(back, n);
     }
@@ -218,7 +258,11 @@ mod tests {
         let hlen = u16::from_le_bytes([b[8], b[9]]) as usize;
         assert_eq!((10 + hlen) % 64, 0);
         assert_eq!(b[10 + hlen - 1], b'\n');
-        assert!(std::str::from_utf8(&b[10..10 + hlen]).unwrap().contains("'shape': (3,)"));
+        assert!(
+            std::str::from_utf8(&b[10..10 + hlen])
+                .unwrap()
+                .contains("'shape': (3,)")
+        );
         assert!(Array::from_npy("x", &b[..20]).is_err());
         assert!(Npz::read_from(std::io::Cursor::new(b"not a zip".to_vec())).is_err());
     }

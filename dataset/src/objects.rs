@@ -12,9 +12,15 @@ use crate::procedural::{self, ShapeKind};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum ObjectSpec {
-    Procedural { kind: ShapeKind, seed: u64 },
+    Procedural {
+        kind: ShapeKind,
+        seed: u64,
+    },
     /// A mesh file (OBJ, STL, PLY); `scale` is metres per file unit.
-    File { path: PathBuf, scale: f64 },
+    File {
+        path: PathBuf,
+        scale: f64,
+    },
 }
 
 impl ObjectSpec {
@@ -24,7 +30,12 @@ impl ObjectSpec {
             ObjectSpec::Procedural { kind, .. } => kind.name().to_string(),
             ObjectSpec::File { path, .. } => path
                 .file_stem()
-                .map(|s| s.to_string_lossy().chars().map(|c| if c.is_ascii_alphanumeric() { c } else { '_' }).collect())
+                .map(|s| {
+                    s.to_string_lossy()
+                        .chars()
+                        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+                        .collect()
+                })
                 .unwrap_or_else(|| "mesh".into()),
         }
     }
@@ -46,12 +57,17 @@ impl ObjectSpec {
 
     pub fn load(&self) -> Result<ObjectMesh, DatasetError> {
         let parts = self.load_parts()?;
-        ObjectMesh::from_parts(parts).map_err(|e| DatasetError::Mesh { what: self.describe(), source: e })
+        ObjectMesh::from_parts(parts).map_err(|e| DatasetError::Mesh {
+            what: self.describe(),
+            source: e,
+        })
     }
 
     pub fn describe(&self) -> String {
         match self {
-            ObjectSpec::Procedural { kind, seed } => format!("procedural {} (seed {seed})", kind.name()),
+            ObjectSpec::Procedural { kind, seed } => {
+                format!("procedural {} (seed {seed})", kind.name())
+            }
             ObjectSpec::File { path, scale } => format!("{} (scale {scale})", path.display()),
         }
     }
@@ -61,24 +77,36 @@ impl ObjectSpec {
 /// orients it outward. The mesh must have triangles.
 pub fn load_mesh_file(path: &Path, scale: f64) -> Result<Mesh, DatasetError> {
     if !(scale.is_finite() && scale > 0.0) {
-        return Err(DatasetError::BadInput(format!("scale {scale} must be a positive number (metres per file unit)")));
+        return Err(DatasetError::BadInput(format!(
+            "scale {scale} must be a positive number (metres per file unit)"
+        )));
     }
     let scan = capgrasp_scan::read_path(path, &capgrasp_scan::ReadOptions::with_scale(scale))
         .map_err(|e| DatasetError::BadInput(format!("{}: {e}", path.display())))?;
     if scan.triangles.is_empty() {
-        return Err(DatasetError::BadInput(format!("{} holds a point cloud, not a mesh", path.display())));
+        return Err(DatasetError::BadInput(format!(
+            "{} holds a point cloud, not a mesh",
+            path.display()
+        )));
     }
-    let raw = Mesh::new(scan.points, scan.triangles).map_err(|e| DatasetError::Mesh { what: path.display().to_string(), source: e })?;
+    let raw = Mesh::new(scan.points, scan.triangles).map_err(|e| DatasetError::Mesh {
+        what: path.display().to_string(),
+        source: e,
+    })?;
     // Weld at a micrometre: files repeat vertices per face.
     let mut mesh = raw.welded(1e-6);
-    mesh.check_indices().map_err(|e| DatasetError::Mesh { what: path.display().to_string(), source: e })?;
+    mesh.check_indices().map_err(|e| DatasetError::Mesh {
+        what: path.display().to_string(),
+        source: e,
+    })?;
     mesh.orient_outward();
     Ok(mesh)
 }
 
 /// Mesh files in a folder (OBJ, STL, PLY), sorted by name.
 pub fn mesh_files_in(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
-    let rd = std::fs::read_dir(dir).map_err(|e| DatasetError::BadInput(format!("cannot list {}: {e}", dir.display())))?;
+    let rd = std::fs::read_dir(dir)
+        .map_err(|e| DatasetError::BadInput(format!("cannot list {}: {e}", dir.display())))?;
     let mut files: Vec<PathBuf> = rd
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| {
@@ -93,14 +121,20 @@ pub fn mesh_files_in(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
 
 /// The kinds a procedural object may take, by index; see [`procedural::kind_for_index`].
 pub fn procedural_spec(index: usize, seed: u64) -> ObjectSpec {
-    ObjectSpec::Procedural { kind: procedural::kind_for_index(index), seed }
+    ObjectSpec::Procedural {
+        kind: procedural::kind_for_index(index),
+        seed,
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    const SHARED: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/objects/random");
+    const SHARED: &str = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/data/objects/random"
+    );
 
     #[test]
     fn shared_meshes_load_at_graspable_size() {

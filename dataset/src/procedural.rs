@@ -76,16 +76,26 @@ pub fn kind_for_index(index: usize) -> ShapeKind {
 
 /// The closed parts of a procedural object of `kind`, drawn from `seed`.
 pub fn generate(kind: ShapeKind, seed: u64) -> Vec<Mesh> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_0b1e_c7u64.wrapping_mul(kind as u64 + 1));
+    let mut rng =
+        ChaCha8Rng::seed_from_u64(seed ^ 0x005e_ed0b_1ec7_u64.wrapping_mul(kind as u64 + 1));
     let mut parts = match kind {
         ShapeKind::Box => vec![random_box(&mut rng)],
         ShapeKind::Cylinder => vec![random_cylinder(&mut rng)],
         ShapeKind::Sphere => vec![sphere(rng.random_range(0.01..0.037))],
-        ShapeKind::Capsule => vec![capsule(rng.random_range(0.01..0.035), rng.random_range(0.005..0.04))],
-        ShapeKind::Cone => vec![cone(rng.random_range(0.015..0.038), rng.random_range(0.03..0.14))],
+        ShapeKind::Capsule => vec![capsule(
+            rng.random_range(0.01..0.035),
+            rng.random_range(0.005..0.04),
+        )],
+        ShapeKind::Cone => vec![cone(
+            rng.random_range(0.015..0.038),
+            rng.random_range(0.03..0.14),
+        )],
         ShapeKind::Torus => {
             let big = rng.random_range(0.025..0.05);
-            vec![torus(big, rng.random_range(0.006..(0.02f64).min(big * 0.5)))]
+            vec![torus(
+                big,
+                rng.random_range(0.006..(0.02f64).min(big * 0.5)),
+            )]
         }
         ShapeKind::Bowl => vec![random_bowl(&mut rng)],
         ShapeKind::Mug => random_mug(&mut rng),
@@ -131,9 +141,22 @@ pub fn cuboid(h: Vector3<f64>) -> Mesh {
         })
         .collect();
     // Faces as quads (counter-clockwise from outside), split into triangles.
-    let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
-    let triangles = quads.iter().flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]).collect();
-    let mut m = Mesh { vertices: v, triangles };
+    let quads = [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ];
+    let triangles = quads
+        .iter()
+        .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+        .collect();
+    let mut m = Mesh {
+        vertices: v,
+        triangles,
+    };
     m.orient_outward();
     m
 }
@@ -161,7 +184,10 @@ pub fn revolve(profile: &[(f64, f64)], closed_loop: bool) -> Mesh {
         }
     };
     if closed_loop {
-        let rings: Vec<u32> = profile.iter().map(|&(r, z)| ring(&mut vertices, r, z)).collect();
+        let rings: Vec<u32> = profile
+            .iter()
+            .map(|&(r, z)| ring(&mut vertices, r, z))
+            .collect();
         for i in 0..rings.len() {
             join(&mut triangles, rings[i], rings[(i + 1) % rings.len()]);
         }
@@ -169,9 +195,15 @@ pub fn revolve(profile: &[(f64, f64)], closed_loop: bool) -> Mesh {
         let n = profile.len();
         let (r0, z0) = profile[0];
         let (rn, zn) = profile[n - 1];
-        debug_assert!(r0 == 0.0 && rn == 0.0, "open profiles start and end on the axis");
+        debug_assert!(
+            r0 == 0.0 && rn == 0.0,
+            "open profiles start and end on the axis"
+        );
         vertices.push(Point3::new(0.0, 0.0, z0 as f32));
-        let rings: Vec<u32> = profile[1..n - 1].iter().map(|&(r, z)| ring(&mut vertices, r, z)).collect();
+        let rings: Vec<u32> = profile[1..n - 1]
+            .iter()
+            .map(|&(r, z)| ring(&mut vertices, r, z))
+            .collect();
         let top = vertices.len() as u32;
         vertices.push(Point3::new(0.0, 0.0, zn as f32));
         for j in 0..seg {
@@ -185,7 +217,10 @@ pub fn revolve(profile: &[(f64, f64)], closed_loop: bool) -> Mesh {
             triangles.push([top, last + j, last + (j + 1) % seg]);
         }
     }
-    let mut m = Mesh { vertices, triangles };
+    let mut m = Mesh {
+        vertices,
+        triangles,
+    };
     m.orient_outward();
     m
 }
@@ -198,7 +233,14 @@ pub fn cone(r: f64, h: f64) -> Mesh {
     revolve(&[(0.0, 0.0), (r, 0.0), (0.0, h)], false)
 }
 
-fn arc(out: &mut Vec<(f64, f64)>, centre: (f64, f64), radius: f64, from: f64, to: f64, steps: usize) {
+fn arc(
+    out: &mut Vec<(f64, f64)>,
+    centre: (f64, f64),
+    radius: f64,
+    from: f64,
+    to: f64,
+    steps: usize,
+) {
     for i in 0..=steps {
         let a = from + (to - from) * i as f64 / steps as f64;
         out.push((centre.0 + radius * a.cos(), centre.1 + radius * a.sin()));
@@ -256,7 +298,17 @@ fn random_mug(rng: &mut ChaCha8Rng) -> Vec<Mesh> {
     let r = rng.random_range(0.026..0.039);
     let h = rng.random_range(0.07..0.12);
     let t = rng.random_range(0.003..0.006);
-    let body = revolve(&[(0.0, 0.0), (r, 0.0), (r, h), (r - t, h), (r - t, t), (0.0, t)], false);
+    let body = revolve(
+        &[
+            (0.0, 0.0),
+            (r, 0.0),
+            (r, h),
+            (r - t, h),
+            (r - t, t),
+            (0.0, t),
+        ],
+        false,
+    );
     let tube = rng.random_range(0.004..0.0065);
     let half_height = rng.random_range(0.02..(h / 2.0 - tube - 0.008));
     let reach = rng.random_range(0.018..0.03);
@@ -272,7 +324,11 @@ fn handle_tube(x_in: f64, x_wall: f64, zc: f64, half_height: f64, reach: f64, tu
     let steps = 16;
     for i in 0..=steps {
         let a = -FRAC_PI_2 + PI * i as f64 / steps as f64;
-        path.push(Point3::new(x_wall + reach * a.cos(), 0.0, zc + half_height * a.sin()));
+        path.push(Point3::new(
+            x_wall + reach * a.cos(),
+            0.0,
+            zc + half_height * a.sin(),
+        ));
     }
     path.push(Point3::new(x_in, 0.0, zc + half_height));
     sweep_circle(&path, tube)
@@ -313,7 +369,10 @@ fn sweep_circle(path: &[Point3<f64>], r: f64) -> Mesh {
         triangles.push([first, k, j]);
         triangles.push([last, end + j, end + k]);
     }
-    let mut m = Mesh { vertices, triangles };
+    let mut m = Mesh {
+        vertices,
+        triangles,
+    };
     m.orient_outward();
     m
 }
@@ -373,7 +432,10 @@ fn random_unit(rng: &mut ChaCha8Rng) -> Vector3<f64> {
 }
 
 fn random_rotation(rng: &mut ChaCha8Rng) -> UnitQuaternion<f64> {
-    UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(random_unit(rng)), rng.random_range(0.0..TAU))
+    UnitQuaternion::from_axis_angle(
+        &nalgebra::Unit::new_normalize(random_unit(rng)),
+        rng.random_range(0.0..TAU),
+    )
 }
 
 /// Two or three primitives overlapping: each later one is placed with its centre
@@ -393,7 +455,10 @@ fn random_union(rng: &mut ChaCha8Rng) -> Vec<Mesh> {
                 cylinder(r, h).transformed(&Isometry3::translation(0.0, 0.0, -h / 2.0), 1.0)
             }
             2 => sphere(rng.random_range(0.01..0.03)),
-            3 => capsule(rng.random_range(0.008..0.022), rng.random_range(0.005..0.03)),
+            3 => capsule(
+                rng.random_range(0.008..0.022),
+                rng.random_range(0.005..0.03),
+            ),
             _ => random_hull(rng),
         };
         let iso = if i == 0 {
@@ -432,8 +497,16 @@ mod tests {
                 let (lo, hi) = all.bounds();
                 let ext = hi - lo;
                 let (small, big) = (ext.min(), ext.max());
-                assert!(big <= 0.16 && big >= 0.02, "{} seed {seed}: extent {ext:?}", kind.name());
-                assert!(small <= 0.08, "{} seed {seed} does not fit the gripper: {ext:?}", kind.name());
+                assert!(
+                    (0.02..=0.16).contains(&big),
+                    "{} seed {seed}: extent {ext:?}",
+                    kind.name()
+                );
+                assert!(
+                    small <= 0.08,
+                    "{} seed {seed} does not fit the gripper: {ext:?}",
+                    kind.name()
+                );
                 assert!((nalgebra::center(&lo, &hi).coords.norm()) < 1e-4);
             }
         }

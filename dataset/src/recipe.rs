@@ -18,7 +18,9 @@ use crate::seeds;
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ObjectSource {
     /// `count` procedural objects, the shape kinds in turn.
-    Procedural { count: usize },
+    Procedural {
+        count: usize,
+    },
     /// The mesh files of a folder in name order, after skipping `skip`, at most `limit`.
     Directory {
         path: PathBuf,
@@ -31,7 +33,10 @@ pub enum ObjectSource {
         #[serde(default = "yes")]
         require_closed: bool,
     },
-    File { path: PathBuf, scale: f64 },
+    File {
+        path: PathBuf,
+        scale: f64,
+    },
 }
 
 fn yes() -> bool {
@@ -42,14 +47,20 @@ impl ObjectSource {
     /// Parses the CLI form: `procedural:N`, a folder, or a file; `scale` applies to files.
     pub fn parse(s: &str, scale: f64) -> Result<Self, DatasetError> {
         if let Some(n) = s.strip_prefix("procedural:") {
-            let count = n
-                .parse()
-                .map_err(|_| DatasetError::BadInput(format!("in {s:?}: {n:?} is not a number of objects")))?;
+            let count = n.parse().map_err(|_| {
+                DatasetError::BadInput(format!("in {s:?}: {n:?} is not a number of objects"))
+            })?;
             return Ok(ObjectSource::Procedural { count });
         }
         let path = PathBuf::from(s);
         if path.is_dir() {
-            Ok(ObjectSource::Directory { path, scale, skip: 0, limit: None, require_closed: true })
+            Ok(ObjectSource::Directory {
+                path,
+                scale,
+                skip: 0,
+                limit: None,
+                require_closed: true,
+            })
         } else if path.is_file() {
             Ok(ObjectSource::File { path, scale })
         } else {
@@ -129,19 +140,32 @@ impl Recipe {
             return bad("the recipe has no objects".into());
         }
         if self.grasps_per_object == 0 || self.grasps_per_object > 1_000_000 {
-            return bad(format!("grasps per object {} must be in 1..=1000000", self.grasps_per_object));
+            return bad(format!(
+                "grasps per object {} must be in 1..=1000000",
+                self.grasps_per_object
+            ));
         }
         if self.views_per_object > 10_000 {
-            return bad(format!("views per object {} must be at most 10000", self.views_per_object));
+            return bad(format!(
+                "views per object {} must be at most 10000",
+                self.views_per_object
+            ));
         }
-        if !(0.0..=1.0).contains(&self.antipodal_fraction) || !(0.0..=1.0).contains(&self.physics_fraction) {
+        if !(0.0..=1.0).contains(&self.antipodal_fraction)
+            || !(0.0..=1.0).contains(&self.physics_fraction)
+        {
             return bad("antipodal_fraction and physics_fraction must be in [0, 1]".into());
         }
         if !(self.negative_radius >= 0.0 && self.negative_radius <= 0.2) {
-            return bad(format!("negative_radius {} must be in [0, 0.2] m", self.negative_radius));
+            return bad(format!(
+                "negative_radius {} must be in [0, 0.2] m",
+                self.negative_radius
+            ));
         }
         self.camera.validate().map_err(DatasetError::BadInput)?;
-        self.evaluator.validate().map_err(|e| DatasetError::BadInput(format!("evaluator: {e}")))?;
+        self.evaluator
+            .validate()
+            .map_err(|e| DatasetError::BadInput(format!("evaluator: {e}")))?;
         Ok(())
     }
 
@@ -150,7 +174,10 @@ impl Recipe {
     pub fn expand(&self) -> Result<(Vec<ObjectEntry>, Vec<Excluded>), DatasetError> {
         let mut out = Vec::new();
         let mut excluded = Vec::new();
-        for (split, sources) in [(Split::Train, &self.train), (Split::HeldOut, &self.held_out)] {
+        for (split, sources) in [
+            (Split::Train, &self.train),
+            (Split::HeldOut, &self.held_out),
+        ] {
             let split_name = match split {
                 Split::Train => "train",
                 Split::HeldOut => "held_out",
@@ -167,10 +194,19 @@ impl Recipe {
                             procedural_index += 1;
                         }
                     }
-                    ObjectSource::Directory { path, scale, skip, limit, require_closed } => {
+                    ObjectSource::Directory {
+                        path,
+                        scale,
+                        skip,
+                        limit,
+                        require_closed,
+                    } => {
                         let files = objects::mesh_files_in(path)?;
                         if files.is_empty() {
-                            return Err(DatasetError::BadInput(format!("{} holds no OBJ, STL or PLY files", path.display())));
+                            return Err(DatasetError::BadInput(format!(
+                                "{} holds no OBJ, STL or PLY files",
+                                path.display()
+                            )));
                         }
                         let take = limit.unwrap_or(usize::MAX);
                         let mut taken = 0;
@@ -180,26 +216,39 @@ impl Recipe {
                             }
                             let verdict = objects::load_mesh_file(&p, *scale).and_then(|m| {
                                 if *require_closed {
-                                    m.check_closed_oriented().map_err(|e| DatasetError::Mesh { what: p.display().to_string(), source: e })
+                                    m.check_closed_oriented().map_err(|e| DatasetError::Mesh {
+                                        what: p.display().to_string(),
+                                        source: e,
+                                    })
                                 } else {
                                     Ok(())
                                 }
                             });
                             match verdict {
                                 Ok(()) => {
-                                    specs.push(ObjectSpec::File { path: p, scale: *scale });
+                                    specs.push(ObjectSpec::File {
+                                        path: p,
+                                        scale: *scale,
+                                    });
                                     taken += 1;
                                 }
-                                Err(e) => excluded.push(Excluded { path: p, reason: e.to_string() }),
+                                Err(e) => excluded.push(Excluded {
+                                    path: p,
+                                    reason: e.to_string(),
+                                }),
                             }
                         }
                     }
-                    ObjectSource::File { path, scale } => specs.push(ObjectSpec::File { path: path.clone(), scale: *scale }),
+                    ObjectSource::File { path, scale } => specs.push(ObjectSpec::File {
+                        path: path.clone(),
+                        scale: *scale,
+                    }),
                 }
             }
             for (i, spec) in specs.into_iter().enumerate() {
                 let seed = seeds::mix(split_seed, i as u64);
-                let physics = (seeds::mix(seed, 0xf00d) as f64) < self.physics_fraction * u64::MAX as f64;
+                let physics =
+                    (seeds::mix(seed, 0xf00d) as f64) < self.physics_fraction * u64::MAX as f64;
                 let stage = match (self.evaluator.stage, physics) {
                     (Stage::Analytic, _) | (_, false) => Stage::Analytic,
                     (s, true) => s,

@@ -11,5 +11,6 @@ pub fn mix(seed: u64, index: u64) -> u64 {
 
 /// A named sub-stream (objects, views, grasps...) of `seed`.
 pub fn stream(seed: u64, name: &str) -> u64 {
-    name.bytes().fold(mix(seed, 0x5eed), |s, b| mix(s, b as u64))
+    name.bytes()
+        .fold(mix(seed, 0x5eed), |s, b| mix(s, b as u64))
 }

@@ -65,7 +65,12 @@ pub struct Stats {
 /// Reads every complete object file of a dataset and summarises it.
 pub fn compute(root: &Path, manifest: &Manifest) -> Result<Stats, DatasetError> {
     let bin = 15.0;
-    let mut s = Stats { objects: manifest.objects.len(), approach_bin_deg: bin, approach_histogram: vec![0; 12], ..Default::default() };
+    let mut s = Stats {
+        objects: manifest.objects.len(),
+        approach_bin_deg: bin,
+        approach_histogram: vec![0; 12],
+        ..Default::default()
+    };
     let (mut per_obj, mut views_per, mut ratio_per) = (Vec::new(), Vec::new(), Vec::new());
     for entry in &manifest.objects {
         let path = entry.file(root);
@@ -89,15 +94,24 @@ pub fn compute(root: &Path, manifest: &Manifest) -> Result<Stats, DatasetError> 
             ratio_per.push(successes as f64 / data.grasps.len() as f64);
         }
         for g in &data.grasps {
-            let src = serde_json::to_value(g.source).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default();
+            let src = serde_json::to_value(g.source)
+                .ok()
+                .and_then(|v| v.as_str().map(String::from))
+                .unwrap_or_default();
             let e = s.by_source.entry(src).or_default();
             e[0] += 1;
             e[1] += g.success as usize;
-            let st = serde_json::to_value(g.stage).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default();
+            let st = serde_json::to_value(g.stage)
+                .ok()
+                .and_then(|v| v.as_str().map(String::from))
+                .unwrap_or_default();
             let e = s.by_stage.entry(st).or_default();
             e[0] += 1;
             e[1] += g.success as usize;
-            let name = VERDICTS.get(g.verdict as usize).copied().unwrap_or("invalid");
+            let name = VERDICTS
+                .get(g.verdict as usize)
+                .copied()
+                .unwrap_or("invalid");
             *s.verdicts.entry(name.to_string()).or_default() += 1;
         }
         for v in &data.views {
@@ -111,7 +125,11 @@ pub fn compute(root: &Path, manifest: &Manifest) -> Result<Stats, DatasetError> 
         }
     }
     for split in [&mut s.train, &mut s.held_out] {
-        split.success_ratio = if split.grasps > 0 { split.successes as f64 / split.grasps as f64 } else { 0.0 };
+        split.success_ratio = if split.grasps > 0 {
+            split.successes as f64 / split.grasps as f64
+        } else {
+            0.0
+        };
     }
     s.grasps_per_object = Summary::of(&per_obj);
     s.views_per_object = Summary::of(&views_per);
@@ -120,7 +138,10 @@ pub fn compute(root: &Path, manifest: &Manifest) -> Result<Stats, DatasetError> 
 }
 
 pub fn write(root: &Path, stats: &Stats) -> Result<(), DatasetError> {
-    write_json_atomic(&root.join("stats.json"), &serde_json::to_value(stats).expect("stats serialise"))
+    write_json_atomic(
+        &root.join("stats.json"),
+        &serde_json::to_value(stats).expect("stats serialise"),
+    )
 }
 
 /// The statistics of a dataset folder (recomputed from its files).

@@ -12,16 +12,34 @@ use crate::format::{Dataset, GraspSource, Split};
 /// camera frame (`camera_from_object` includes the centring). Failed antipodal
 /// candidates (near misses) become `hard_negatives`; the other grasps, with their
 /// labels, go to `grasps` / `success`. Objects without views are left out.
-pub fn load_training_set(root: &Path, split: Split, task: &dyn Task) -> Result<TrainingSet, DatasetError> {
+pub fn load_training_set(
+    root: &Path,
+    split: Split,
+    task: &dyn Task,
+) -> Result<TrainingSet, DatasetError> {
     let ds = Dataset::open(root)?;
-    let entries: Vec<_> = ds.completed().filter(|e| e.split == split).cloned().collect();
+    let entries: Vec<_> = ds
+        .completed()
+        .filter(|e| e.split == split)
+        .cloned()
+        .collect();
     let mut objects = Vec::with_capacity(entries.len());
     for (i, e) in entries.iter().enumerate() {
-        task.checkpoint(i as f64 / entries.len().max(1) as f64, &format!("reading {}", e.name))?;
+        task.checkpoint(
+            i as f64 / entries.len().max(1) as f64,
+            &format!("reading {}", e.name),
+        )?;
         let data = ds.object(e)?;
         let mut obj = TrainingObject {
             name: e.name.clone(),
-            views: data.views.iter().map(|v| View { cloud: v.cloud.clone(), camera_from_object: v.view_from_obj() }).collect(),
+            views: data
+                .views
+                .iter()
+                .map(|v| View {
+                    cloud: v.cloud.clone(),
+                    camera_from_object: v.view_from_obj(),
+                })
+                .collect(),
             grasps: Vec::new(),
             success: Vec::new(),
             hard_negatives: Vec::new(),
