@@ -47,6 +47,7 @@ pub(crate) fn read(bytes: &[u8], limits: &Limits) -> Result<RawScan, ScanError> 
             limit: limits.max_points as u64,
         });
     }
+    check_indices(bytes)?;
     let options = load_options();
     let mut reader = std::io::Cursor::new(bytes);
     // Materials are irrelevant to grasping; never touch the file system for them.
@@ -54,12 +55,9 @@ pub(crate) fn read(bytes: &[u8], limits: &Limits) -> Result<RawScan, ScanError> 
         Err(tobj::LoadError::OpenFileFailed)
     })
     .map_err(|e| match e {
-        tobj::LoadError::FaceVertexOutOfBounds => first_bad_face(bytes).unwrap_or_else(|| {
-            ScanError::malformed(
-                F,
-                "a face refers to a vertex that does not exist (index out of range)",
-            )
-        }),
+        tobj::LoadError::FaceVertexOutOfBounds => {
+            ScanError::malformed(F, "a face refers to a vertex that does not exist")
+        }
         other => ScanError::malformed(F, format!("{other} (the file is not valid OBJ)")),
     })?;
     let mut raw = RawScan {
@@ -228,40 +226,77 @@ fn load_options() -> tobj::LoadOptions {
     options
 }
 
-/// The first face whose vertex index is out of range, for a precise message (tobj only
-/// says that one is). OBJ indices are 1-based; negative ones count back from the last
-/// vertex read so far.
-fn first_bad_face(bytes: &[u8]) -> Option<ScanError> {
+/// Check every index of every `f`, `l` and `p` statement before tobj sees the file:
+/// tobj multiplies unchecked indices (`vn * 3`), which overflows and panics on a
+/// huge or too-negative index. OBJ indices are 1-based; negative ones count back from
+/// the last element of that kind read so far.
+fn check_indices(bytes: &[u8]) -> Result<(), ScanError> {
     let text = String::from_utf8_lossy(bytes);
-    let total = text
-        .lines()
-        .filter(|l| l.trim_start().starts_with("v "))
-        .count() as i64;
-    let mut seen = 0i64;
-    let mut face = 0u64;
+    let kinds = ["v", "vt", "vn"];
+    let mut total = [0i64; 3];
     for line in text.lines() {
-        let mut words = line.split_whitespace();
-        match words.next() {
-            Some("v") => seen += 1,
-            Some("f") => {
-                for w in words {
-                    let index: i64 = w.split('/').next()?.parse().ok()?;
-                    let resolved = if index < 0 { seen + index + 1 } else { index };
-                    if resolved < 1 || resolved > total {
-                        return Some(ScanError::IndexOutOfRange {
-                            format: F,
-                            face,
-                            index,
-                            vertices: total as u64,
-                        });
-                    }
-                }
-                face += 1;
-            }
-            _ => {}
+        if let Some(k) = line
+            .split_whitespace()
+            .next()
+            .and_then(|w| kinds.iter().position(|&n| n == w))
+        {
+            total[k] += 1;
         }
     }
-    None
+    let mut seen = [0i64; 3];
+    let mut face = 0u64;
+    for (line_no, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        let Some(word) = words.next() else { continue };
+        if let Some(k) = kinds.iter().position(|&n| n == word) {
+            seen[k] += 1;
+            continue;
+        }
+        if !matches!(word, "f" | "l" | "p") {
+            continue;
+        }
+        for corner in words {
+            for (k, part) in corner.split('/').take(3).enumerate() {
+                if part.is_empty() {
+                    continue;
+                }
+                // Not a number: tobj reports the syntax error itself.
+                let Ok(index) = part.parse::<i64>() else {
+                    continue;
+                };
+                let resolved = if index < 0 {
+                    seen[k] + index + 1
+                } else {
+                    index
+                };
+                if resolved >= 1 && resolved <= total[k] {
+                    continue;
+                }
+                return Err(if k == 0 && word == "f" {
+                    ScanError::IndexOutOfRange {
+                        format: F,
+                        face,
+                        index,
+                        vertices: total[0] as u64,
+                    }
+                } else {
+                    let what = ["vertex", "texture coordinate", "normal"][k];
+                    ScanError::malformed(
+                        F,
+                        format!(
+                            "line {}: '{word}' refers to {what} {index}, but the file has {} of them",
+                            line_no + 1,
+                            total[k]
+                        ),
+                    )
+                });
+            }
+        }
+        if word == "f" {
+            face += 1;
+        }
+    }
+    Ok(())
 }
 
 fn unit_to_byte(c: f32) -> u8 {
@@ -300,12 +335,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn bad_face_is_located() {
-        let e = first_bad_face(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n");
+    fn bad_indices_are_located_before_tobj_sees_them() {
+        let e = check_indices(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n");
         assert!(
             matches!(
                 e,
-                Some(ScanError::IndexOutOfRange {
+                Err(ScanError::IndexOutOfRange {
                     face: 0,
                     index: 9,
                     vertices: 3,
@@ -314,11 +349,11 @@ mod tests {
             ),
             "{e:?}"
         );
-        let e = first_bad_face(b"v 0 0 0\nf 1 -2 1\n");
+        let e = check_indices(b"v 0 0 0\nf 1 -2 1\n");
         assert!(
             matches!(
                 e,
-                Some(ScanError::IndexOutOfRange {
+                Err(ScanError::IndexOutOfRange {
                     face: 0,
                     index: -2,
                     ..
@@ -326,5 +361,11 @@ mod tests {
             ),
             "{e:?}"
         );
+        // The fuzzer's find: a normal index that made tobj overflow.
+        let e = check_indices(b"v 0 0 0\nvn 0 0 1\nf 1//1 1//-4 1//1\n").unwrap_err();
+        assert!(e.to_string().contains("refers to normal -4"), "{e}");
+        let e = check_indices(b"v 0 0 0\nf 1/4611686018427387904 1 1\n").unwrap_err();
+        assert!(e.to_string().contains("texture coordinate"), "{e}");
+        assert!(check_indices(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf -3 -2 -1\nf 1 2 3\n").is_ok());
     }
 }
