@@ -94,9 +94,13 @@ async fn seed(client: &reqwest::Client, args: &Args) -> Result<i64, String> {
             .json()
             .await
             .map_err(|e| e.to_string())?;
-        object = r["id"].as_i64();
+        object = Some(
+            r["id"]
+                .as_i64()
+                .ok_or_else(|| format!("upload failed: {r}"))?,
+        );
     }
-    let object = object.ok_or("upload failed")?;
+    let object = object.ok_or("no upload")?;
     let grasps: Vec<Value> = (0..200)
         .map(|i| {
             let a = i as f64 * 0.1;

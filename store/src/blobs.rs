@@ -92,6 +92,16 @@ impl BlobWriter {
         Ok(())
     }
 
+    /// Hand everything written so far to the OS, so the temporary file can be read
+    /// (tokio writes in the background until flushed).
+    pub async fn flush(&mut self) -> io::Result<()> {
+        self.file
+            .as_mut()
+            .expect("writer used after finish")
+            .flush()
+            .await
+    }
+
     /// Bytes written so far.
     pub fn size(&self) -> u64 {
         self.size
@@ -157,8 +167,9 @@ mod tests {
 
         let mut w = store.writer().await.unwrap();
         w.write(b"half").await.unwrap();
+        w.flush().await.unwrap();
         let tmp = w.temp_path().to_path_buf();
-        assert!(tmp.exists());
+        assert_eq!(std::fs::read(&tmp).unwrap(), b"half");
         drop(w);
         assert!(!tmp.exists());
     }

@@ -143,13 +143,14 @@ pub async fn upload(
 /// A file that does not parse never becomes a blob or a row.
 pub async fn ingest(
     state: &AppState,
-    writer: BlobWriter,
+    mut writer: BlobWriter,
     file_name: &str,
     name: String,
     scale: f64,
     project_id: i64,
     created_by: Option<i64>,
 ) -> ApiResult<Object> {
+    writer.flush().await.map_err(ApiError::internal)?;
     let path = writer.temp_path().to_path_buf();
     let options = ReadOptions {
         scale,
