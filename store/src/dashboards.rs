@@ -432,7 +432,7 @@ pub async fn grasp_set_metrics(
     scope: Scope,
     filter: &SetMetricFilter,
 ) -> Result<Vec<SetMetric>, StoreError> {
-    let sql = format!(
+    let sql = String::from(
         "WITH sets AS (
             SELECT s.id, s.method, c.half_angle_deg AS alpha_deg,
                    (SELECT (j.finished_at - j.started_at) / 1000.0 FROM jobs j
@@ -687,7 +687,7 @@ pub async fn set_objects(
     scope: Scope,
     project_id: Option<i64>,
 ) -> Result<Vec<(i64, String)>, StoreError> {
-    let sql = format!(
+    let sql = String::from(
         "SELECT DISTINCT o.id, o.name FROM grasp_sets s JOIN objects o ON o.id = s.object_id
          WHERE (?1 IS NULL OR s.project_id = ?1) AND (?2 IS NULL OR s.project_id IN
                 (SELECT project_id FROM project_members WHERE user_id = ?2))
