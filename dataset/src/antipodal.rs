@@ -28,9 +28,48 @@ pub trait Surface: Sync {
         dir: &Vector3<f32>,
         max_dist: f32,
     ) -> Option<(Point3<f32>, Vector3<f32>)>;
+    /// Whether the open gripper at `grasp` collides with the surface's object; `None`
+    /// when this surface cannot tell.
+    fn gripper_collides(&self, _gripper: &Gripper, _grasp: &Grasp) -> Option<bool> {
+        None
+    }
+}
+
+/// The open gripper's palm and finger boxes (centre, half extents) in the gripper frame.
+fn gripper_boxes(gripper: &Gripper) -> [([f64; 3], [f64; 3]); 3] {
+    let l = gripper.finger_box(1.0, gripper.max_opening);
+    let r = gripper.finger_box(-1.0, gripper.max_opening);
+    [
+        (gripper.palm.center, gripper.palm.half_extents),
+        (l.center, l.half_extents),
+        (r.center, r.half_extents),
+    ]
 }
 
 impl Surface for ObjectMesh {
+    fn gripper_collides(&self, gripper: &Gripper, grasp: &Grasp) -> Option<bool> {
+        use parry3d::math::{Pose, Rotation, Vector};
+        let iso = grasp.isometry();
+        for (c, h) in gripper_boxes(gripper) {
+            let centre = iso * Point3::from(c);
+            let q = iso.rotation.quaternion();
+            let pose = Pose::from_parts(
+                Vector::new(centre.x as f32, centre.y as f32, centre.z as f32),
+                Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32).normalize(),
+            );
+            let cuboid =
+                parry3d::shape::Cuboid::new(Vector::new(h[0] as f32, h[1] as f32, h[2] as f32));
+            let touches =
+                parry3d::query::intersection_test(&pose, &cuboid, &Pose::IDENTITY, self.trimesh())
+                    .map_or(true, |i| i.intersecting);
+            // A box wholly inside the solid has no surface contact: test its centre too.
+            if touches || self.contains(&centre.cast::<f32>()) {
+                return Some(true);
+            }
+        }
+        Some(false)
+    }
+
     fn sample(&self, n: usize, seed: u64) -> Vec<(Point3<f32>, Vector3<f32>)> {
         let total: f64 = self.parts.iter().map(|p| p.area()).sum();
         if total.is_nan() || total <= 0.0 {
@@ -135,6 +174,18 @@ impl CloudSurface {
 }
 
 impl Surface for CloudSurface {
+    /// A point of the cloud inside a gripper box is a collision.
+    fn gripper_collides(&self, gripper: &Gripper, grasp: &Grasp) -> Option<bool> {
+        let inv = grasp.isometry().inverse();
+        let boxes = gripper_boxes(gripper);
+        Some(self.points.iter().any(|p| {
+            let l = inv * p.cast::<f64>();
+            boxes
+                .iter()
+                .any(|(c, h)| (0..3).all(|k| (l[k] - c[k]).abs() <= h[k]))
+        }))
+    }
+
     fn sample(&self, n: usize, seed: u64) -> Vec<(Point3<f32>, Vector3<f32>)> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         (0..n)
@@ -184,6 +235,15 @@ pub struct AntipodalConfig {
     pub attempts_per_grasp: usize,
     /// Keeps the contacts this far (m) inside the pads' z range. Default 0.005.
     pub pad_margin: f64,
+    /// Hand search: (roll, depth) draws tried per antipodal pair until the open gripper
+    /// is collision-free on the surface; pairs without one are dropped. 0 (default)
+    /// keeps the first draw without a collision test.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub collision_free_tries: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 impl Default for AntipodalConfig {
@@ -194,6 +254,7 @@ impl Default for AntipodalConfig {
             min_width: 0.002,
             attempts_per_grasp: 30,
             pad_margin: 0.005,
+            collision_free_tries: 0,
         }
     }
 }
@@ -258,12 +319,25 @@ pub fn antipodal_grasps_with(
                 continue;
             }
             let centre = nalgebra::center(&p, &q).cast::<f64>();
-            let grasp = grasp_from_axis(
-                &axis.cast::<f64>(),
-                &centre,
-                rng.random_range(0.0..std::f64::consts::TAU),
-                rng.random_range(z_lo..=z_hi),
-            );
+            let draw = |rng: &mut ChaCha8Rng| {
+                grasp_from_axis(
+                    &axis.cast::<f64>(),
+                    &centre,
+                    rng.random_range(0.0..std::f64::consts::TAU),
+                    rng.random_range(z_lo..=z_hi),
+                )
+            };
+            let grasp = if config.collision_free_tries == 0 {
+                draw(&mut rng)
+            } else {
+                let found = (0..config.collision_free_tries)
+                    .map(|_| draw(&mut rng))
+                    .find(|g| surface.gripper_collides(gripper, g) != Some(true));
+                match found {
+                    Some(g) => g,
+                    None => continue,
+                }
+            };
             out.push(AntipodalGrasp {
                 grasp,
                 contacts: [p.cast::<f64>(), q.cast::<f64>()],
@@ -392,6 +466,39 @@ mod tests {
             }
             assert_eq!(gs, antipodal_grasps(&o, &gripper, 100, 3));
         }
+    }
+
+    #[test]
+    fn hand_search_gives_collision_free_candidates() {
+        let gripper = Gripper::franka_panda();
+        let o = ObjectMesh::from_parts(procedural::generate(ShapeKind::Mug, 3)).unwrap();
+        let plain = antipodal_grasps(&o, &gripper, 100, 2);
+        let collide = |gs: &[AntipodalGrasp]| {
+            gs.iter()
+                .filter(|g| o.gripper_collides(&gripper, &g.grasp) == Some(true))
+                .count()
+        };
+        assert!(collide(&plain) > 0, "some unsearched candidates collide");
+        let cfg = AntipodalConfig {
+            collision_free_tries: 8,
+            ..Default::default()
+        };
+        let free = antipodal_grasps_with(&o, &gripper, 100, 2, &cfg);
+        assert!(free.len() >= 50);
+        assert_eq!(collide(&free), 0);
+        for g in &free {
+            check_closes_on_contacts(g, &gripper);
+        }
+        // The cloud version agrees that a grasp through the object collides.
+        let (p, n) = capgrasp_scan::sample_surface(&o.mesh.vertices, &o.mesh.triangles, 4000, 1);
+        let cloud = CloudSurface::new(p, n).unwrap();
+        let (c, _) = o.bounding_sphere();
+        let through = Grasp::new(
+            nalgebra::UnitQuaternion::identity(),
+            c.cast::<f64>().coords - Vector3::new(0.0, 0.0, 0.02),
+        );
+        assert_eq!(cloud.gripper_collides(&gripper, &through), Some(true));
+        assert_eq!(o.gripper_collides(&gripper, &through), Some(true));
     }
 
     #[test]
