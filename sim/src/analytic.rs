@@ -5,7 +5,7 @@
 use capgrasp_models::Gripper;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use parry3d::math::{Pose, Vector};
-use parry3d::query::{PointQuery, Ray, RayCast, intersection_test};
+use parry3d::query::{PointQuery, Ray, RayCast};
 use parry3d::shape::{Cuboid, TriMesh};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -89,6 +89,8 @@ pub struct HandGeometry {
     parts: [(Part, Pose, Cuboid); 3],
     /// Ray origins on the +x pad and the -x pad.
     pads: [Vec<Vector>; 2],
+    /// A 3 x 3 grid per pad for the perturbed copies behind the robust quality.
+    coarse_pads: [Vec<Vector>; 2],
     opening: f32,
 }
 
@@ -115,7 +117,7 @@ impl HandGeometry {
         let (fp_pose, fp) = cuboid(&gripper.finger_box(1.0, opening));
         let (fm_pose, fm) = cuboid(&gripper.finger_box(-1.0, opening));
         let f = &gripper.finger;
-        let [ny, nz] = cfg.ray_grid;
+        let [gy, gz] = cfg.ray_grid;
         let lerp = |a: f64, b: f64, i: usize, n: usize| {
             if n == 1 {
                 (a + b) / 2.0
@@ -125,7 +127,7 @@ impl HandGeometry {
         };
         // Keep the outermost rays slightly inside the pad so edge-on contacts count.
         let inset_y = f.half_width * 0.9;
-        let pad = |side: f64| {
+        let pad = |side: f64, ny: usize, nz: usize| {
             let mut v = Vec::with_capacity(ny * nz);
             for iz in 0..nz {
                 for iy in 0..ny {
@@ -144,17 +146,15 @@ impl HandGeometry {
                 (Part::FingerPlus, fp_pose, fp),
                 (Part::FingerMinus, fm_pose, fm),
             ],
-            pads: [pad(1.0), pad(-1.0)],
+            pads: [pad(1.0, gy, gz), pad(-1.0, gy, gz)],
+            coarse_pads: [pad(1.0, 3, 3), pad(-1.0, 3, 3)],
             opening: opening as f32,
         }
     }
 }
 
 fn part_collides(mesh: &TriMesh, pose: &Pose, cuboid: &Cuboid, contained: bool) -> bool {
-    let hit = intersection_test(pose, cuboid, &Pose::IDENTITY, mesh)
-        .map(|i| i.intersecting)
-        .unwrap_or(true);
-    if hit {
+    if crate::obb::box_hits_trimesh(mesh, pose, cuboid.half_extents) {
         return true;
     }
     // A surface test misses a box wholly inside the object, or an object wholly
@@ -211,6 +211,7 @@ struct Closing {
 fn close(
     object: &ObjectMesh,
     hand: &HandGeometry,
+    pads: &[Vec<Vector>; 2],
     pose: &Pose,
     tolerance: f32,
     normal_mode: ContactNormal,
@@ -218,11 +219,11 @@ fn close(
     let mesh = object.trimesh();
     let mut out: [Option<Contact>; 2] = [None, None];
     let mut dist = [0.0f32; 2];
-    let mut hits: Vec<(f32, Vector, Vector)> = Vec::with_capacity(hand.pads[0].len());
+    let mut hits: Vec<(f32, Vector, Vector)> = Vec::with_capacity(pads[0].len());
     for (k, side) in [1.0f32, -1.0].into_iter().enumerate() {
         let dir = pose.rotation * Vector::new(-side, 0.0, 0.0);
         hits.clear();
-        for o in &hand.pads[k] {
+        for o in &pads[k] {
             let ray = Ray::new(pose.transform_point(*o), dir);
             if let Some(h) = mesh.cast_local_ray_and_get_normal(&ray, hand.opening, true) {
                 // Rays start outside, so the hit enters the surface: orient the normal
@@ -310,7 +311,7 @@ pub fn analyze(
         return result;
     }
     let tol = cfg.contact_tolerance as f32;
-    let Some(closing) = close(object, hand, &pose, tol, cfg.contact_normal) else {
+    let Some(closing) = close(object, hand, &hand.pads, &pose, tol, cfg.contact_normal) else {
         return result;
     };
     // The object fills the opening (the pads' travels add up to less than twice the
@@ -372,7 +373,7 @@ pub fn analyze(
                     UnitQuaternion::from_scaled_axis(dr),
                 ) * Isometry3::from_parts(Translation3::from(-center), UnitQuaternion::identity());
             let p = convert::pose(&(grasp * local));
-            if let Some(c) = close(object, hand, &p, tol, cfg.contact_normal) {
+            if let Some(c) = close(object, hand, &hand.coarse_pads, &p, tol, cfg.contact_normal) {
                 let axis = (grasp * local).rotation * Vector3::x();
                 total += margin(antipodal_min_mu(&c.contacts[0], &c.contacts[1], &axis));
             }

@@ -74,7 +74,8 @@ pub struct AnalyticConfig {
     /// facet it straddles), or `mean`, the patch's mean normal. Default `best`.
     pub contact_normal: ContactNormal,
     /// Perturbed copies of each grasp for the robust quality (position sigma 2 mm,
-    /// rotation sigma 3 degrees). Default 8; 0 makes the quality the single-grasp margin.
+    /// rotation sigma 3 degrees), each closed with a 3 x 3 ray grid per pad. Default 4;
+    /// 0 makes the quality the single-grasp margin.
     pub quality_samples: usize,
     /// Narrowest closing width (m) treated as a real grasp: closing below it means the
     /// fingers met (almost) nothing. Default 0.001.
@@ -91,7 +92,7 @@ impl Default for AnalyticConfig {
             collision_margin: 0.0,
             min_pad_clearance: 0.004,
             contact_normal: ContactNormal::Best,
-            quality_samples: 8,
+            quality_samples: 4,
             min_closing_width: 0.001,
         }
     }
@@ -133,7 +134,7 @@ pub struct PhysicsConfig {
     /// Mass of each finger, kg. Default 0.05.
     pub finger_mass: f64,
     pub gravity: GravityMode,
-    /// Hold with gravity (if any) before shaking, s. Default 0.25.
+    /// Hold with gravity (if any) before shaking, s. Default 0.1.
     pub hold_time: f64,
     /// Linear shake: acceleration magnitude (m/s^2) of the hand along its -approach
     /// (pulling the object away from the palm side it rests on), accelerating for
@@ -173,7 +174,7 @@ impl Default for PhysicsConfig {
             friction: 1.0,
             finger_mass: 0.05,
             gravity: GravityMode::default(),
-            hold_time: 0.25,
+            hold_time: 0.1,
             shake_linear_accel: 10.0,
             shake_linear_time: 0.3,
             shake_angular_accel: 40.0,

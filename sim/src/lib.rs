@@ -19,6 +19,7 @@ pub mod error;
 pub mod evaluate;
 pub mod grasp_file;
 pub mod mesh;
+mod obb;
 pub mod physics;
 
 pub use agreement::{Agreement, Confusion};

@@ -38,7 +38,8 @@ fn build_trimesh(
     let extent = bounds(vertices)
         .map(|(lo, hi)| (hi - lo).norm())
         .unwrap_or(0.0);
-    if !(extent > 1e-5) {
+    // NaN extents fail this test too.
+    if extent.is_nan() || extent <= 1e-5 {
         return Err(SimError::InvalidMesh(
             "the mesh is degenerate (no extent)".into(),
         ));

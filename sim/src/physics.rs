@@ -357,7 +357,7 @@ pub fn simulate(
             hand.rotation.inverse().mul_vec3(v).x.abs() > 0.002
         });
         still = if moving || i < 5 { 0 } else { still + 1 };
-        if still >= 12 {
+        if still >= 6 {
             break;
         }
     }
