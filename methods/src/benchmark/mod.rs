@@ -18,6 +18,6 @@ pub mod runner;
 pub use aggregate::{CurveSummary, MethodAlphaRow, ObjectMethodRow, Summary, aggregate};
 pub use config::{BenchConfig, DEFAULT_ALPHAS_DEG, DEFAULT_GRASPS_PER_SECTOR, unit_seed};
 pub use error::BenchError;
-pub use object::{BenchObject, load_held_out};
+pub use object::{BenchObject, CloudSource, SURFACE_POINTS, load_held_out};
 pub use record::{GraspOutcome, ResultsDir, UnitKey, UnitRecord};
 pub use runner::{RunReport, run};

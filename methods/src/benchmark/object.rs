@@ -6,8 +6,9 @@ use std::path::Path;
 use capgrasp_dataset::format::{Dataset, Split};
 use capgrasp_models::Grasp;
 use nalgebra::{Isometry3, Point3};
+use serde::{Deserialize, Serialize};
 
-use crate::method::ObjectInput;
+use crate::method::{ObjectInput, TriangleMesh};
 use crate::sectors::{SECTOR_COUNT, sector_of};
 
 use super::error::BenchError;
@@ -85,12 +86,39 @@ impl BenchObject {
     }
 }
 
+/// What the samplers see of a dataset object.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CloudSource {
+    /// The first rendered (partial, noisy) view: the paper's setting.
+    #[default]
+    View,
+    /// Points sampled uniformly over the whole mesh surface, with face normals, in the
+    /// same frame as the view (for samplers that need both sides of an object).
+    Surface,
+}
+
+/// Points of a [`CloudSource::Surface`] cloud.
+pub const SURFACE_POINTS: usize = 2048;
+
+impl std::str::FromStr for CloudSource {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "view" => Ok(Self::View),
+            "surface" => Ok(Self::Surface),
+            _ => Err(format!("unknown cloud source {s:?}: use view or surface")),
+        }
+    }
+}
+
 /// The held-out objects of a dataset folder (manifest order), at most `max_objects`.
-/// Each contributes its first view as the cloud and its successful labelled grasps as
-/// ground truth. Objects whose file is not written yet are skipped.
+/// Each contributes a cloud (`source`) in its first view's frame and its successful
+/// labelled grasps as ground truth. Objects whose file is not written yet are skipped.
 pub fn load_held_out(
     dir: &Path,
     max_objects: Option<usize>,
+    source: CloudSource,
 ) -> Result<Vec<BenchObject>, BenchError> {
     let dataset = Dataset::open(dir).map_err(|e| BenchError::BadInput(e.to_string()))?;
     let entries: Vec<_> = dataset
@@ -119,26 +147,42 @@ pub fn load_held_out(
                 vertices.extend(part.vertices.iter().map(|v| Point3::from(v.coords.cast())));
                 triangles.extend(part.triangles.iter().map(|t| t.map(|i| i + base)));
             }
+            let frame = view.view_from_obj();
+            let input = match source {
+                CloudSource::View => ObjectInput {
+                    cloud: view.cloud.clone(),
+                    normals: None,
+                    mesh: None,
+                },
+                CloudSource::Surface => {
+                    let v32: Vec<Point3<f32>> = vertices.iter().map(|v| v.cast()).collect();
+                    let (points, normals) =
+                        capgrasp_scan::sample_surface(&v32, &triangles, SURFACE_POINTS, entry.seed);
+                    let to_frame = |p: &Point3<f32>| (frame * p.cast::<f64>()).cast::<f32>();
+                    ObjectInput {
+                        cloud: points.iter().map(to_frame).collect(),
+                        normals: Some(
+                            normals
+                                .iter()
+                                .map(|n| (frame.rotation * n.cast::<f64>()).cast())
+                                .collect(),
+                        ),
+                        mesh: Some(TriangleMesh {
+                            vertices: v32.iter().map(to_frame).collect(),
+                            triangles: triangles.clone(),
+                        }),
+                    }
+                }
+            };
             let mesh = capgrasp_sim::ObjectMesh::new(vertices, triangles)
                 .map_err(|e| BenchError::BadInput(format!("object {}: {e}", entry.name)))?;
-            let frame = view.view_from_obj();
             let ground_truth = data
                 .grasps
                 .iter()
                 .filter(|g| g.success)
                 .map(|g| g.grasp.transformed_by(&frame))
                 .collect();
-            BenchObject::new(
-                entry.name.clone(),
-                mesh,
-                frame,
-                ObjectInput {
-                    cloud: view.cloud.clone(),
-                    normals: None,
-                    mesh: None,
-                },
-                ground_truth,
-            )
+            BenchObject::new(entry.name.clone(), mesh, frame, input, ground_truth)
         })
         .collect()
 }
