@@ -1578,3 +1578,73 @@ async fn read_sse(s: &TestServer, job: &str, last: Option<&str>) -> Vec<(String,
     }
     out
 }
+
+#[tokio::test]
+async fn concurrent_writers_never_see_a_locked_database() {
+    let s = TestServer::start().await;
+    let project = s.demo_project().await;
+    let objs = json_ok(s.get(ADMIN_TOKEN, "/objects").send().await.unwrap()).await;
+    let obj = objs["items"][0]["id"].as_i64().unwrap();
+    let mut tasks = Vec::new();
+    for i in 0..48 {
+        let client = s.client.clone();
+        let base = s.url("");
+        tasks.push(tokio::spawn(async move {
+            let r = match i % 3 {
+                0 => {
+                    client
+                        .post(format!("{base}/constraints"))
+                        .bearer_auth(ADMIN_TOKEN)
+                        .json(&json!({"project_id": project, "axis": [0, 0, 1], "half_angle_deg": 10 + i}))
+                        .send()
+                        .await
+                }
+                1 => {
+                    client
+                        .post(format!("{base}/grasp-sets"))
+                        .bearer_auth(ADMIN_TOKEN)
+                        .json(&json!({"object_id": obj, "method": "manual",
+                            "grasps": (0..50).map(|k| json!({"q": [1, 0, 0, 0], "p": [0, 0, k as f64 * 0.001]})).collect::<Vec<_>>()}))
+                        .send()
+                        .await
+                }
+                _ => {
+                    let form = reqwest::multipart::Form::new()
+                        .text("project", project.to_string())
+                        .part("file", reqwest::multipart::Part::bytes(cube_xyz()).file_name(format!("c{i}.xyz")));
+                    client.post(format!("{base}/objects")).bearer_auth(ADMIN_TOKEN).multipart(form).send().await
+                }
+            };
+            let r = r.unwrap();
+            let status = r.status();
+            (status, r.text().await.unwrap())
+        }));
+    }
+    for t in tasks {
+        let (status, body) = t.await.unwrap();
+        assert_eq!(status, StatusCode::CREATED, "{body}");
+    }
+    let sets = json_ok(
+        s.get(ADMIN_TOKEN, "/grasp-sets?limit=100")
+            .send()
+            .await
+            .unwrap(),
+    )
+    .await;
+    assert_eq!(sets["items"].as_array().unwrap().len(), 16);
+    assert!(
+        sets["items"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|s| s["grasp_count"] == 50)
+    );
+    let objs = json_ok(
+        s.get(ADMIN_TOKEN, "/objects?limit=100")
+            .send()
+            .await
+            .unwrap(),
+    )
+    .await;
+    assert_eq!(objs["items"].as_array().unwrap().len(), 17);
+}
