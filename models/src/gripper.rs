@@ -114,10 +114,14 @@ impl Gripper {
             ));
         }
         if !(f.z_min < f.z_max && f.pad_z_min < f.pad_z_max) {
-            return Err(GripperError::Invalid("finger z ranges must be increasing".into()));
+            return Err(GripperError::Invalid(
+                "finger z ranges must be increasing".into(),
+            ));
         }
-        if self.palm.half_extents.iter().any(|v| !(*v > 0.0)) {
-            return Err(GripperError::Invalid("palm half extents must be positive".into()));
+        if self.palm.half_extents.iter().any(|v| !v.is_finite() || *v <= 0.0) {
+            return Err(GripperError::Invalid(
+                "palm half extents must be positive".into(),
+            ));
         }
         Ok(())
     }
@@ -134,7 +138,11 @@ impl Gripper {
 
     /// The point midway between the pads' contact regions, in the gripper frame.
     pub fn grasp_center(&self) -> Point3<f64> {
-        Point3::new(0.0, 0.0, (self.finger.pad_z_min + self.finger.pad_z_max) / 2.0)
+        Point3::new(
+            0.0,
+            0.0,
+            (self.finger.pad_z_min + self.finger.pad_z_max) / 2.0,
+        )
     }
 
     /// h(g) for this gripper.
