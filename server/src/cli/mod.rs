@@ -9,11 +9,14 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-mod bench;
+mod dataset;
 mod evaluate;
+mod bench;
 mod inspect;
+mod sample;
 mod serve;
 mod token;
+mod train;
 mod worker;
 
 #[derive(Parser, Debug)]
@@ -36,10 +39,16 @@ pub enum Command {
     Bench(bench::Args),
     /// Read a scan or mesh and print what was found.
     Inspect(inspect::Args),
+    /// Generate, summarise or import labelled grasp datasets.
+    Dataset(dataset::Args),
     /// Evaluate grasps on an object in simulation (analytic and/or physics stage).
     Evaluate(evaluate::Args),
     /// Run the web service (REST API, frontend, job workers).
     Serve(serve::Args),
+    /// Sample approach-constrained grasps with CAPGrasp.
+    Sample(sample::Args),
+    /// Train the CAPGrasp sampler or discriminator on a dataset.
+    Train(train::Args),
     /// Manage API tokens.
     Token(token::Args),
     /// Run job workers on the server's database (more capacity beside `serve`).
@@ -88,8 +97,11 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Bench(args) => bench::run(args),
         Command::Inspect(args) => inspect::run(args),
+        Command::Dataset(args) => dataset::run(args),
         Command::Evaluate(args) => evaluate::run(args),
         Command::Serve(args) => serve::run(args),
+        Command::Sample(args) => sample::run(args),
+        Command::Train(args) => train::run(args),
         Command::Token(args) => token::run(args),
         Command::Worker(args) => worker::run(args),
     };
