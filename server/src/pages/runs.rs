@@ -88,6 +88,7 @@ impl From<&JobRun> for JobView {
 
 pub struct SetView {
     pub id: i64,
+    pub object_id: i64,
     pub project: String,
     pub object: String,
     pub method: String,
@@ -110,6 +111,7 @@ impl From<&SetRun> for SetView {
         let params: serde_json::Value = serde_json::from_str(&s.params).unwrap_or_default();
         Self {
             id: s.id,
+            object_id: s.object_id,
             project: s.project.clone(),
             object: s.object.clone(),
             method: s.method.clone(),
