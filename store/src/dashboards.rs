@@ -454,7 +454,7 @@ pub async fn grasp_set_metrics(
                    AND s2.alpha_deg IS sets.alpha_deg) AS mean_job_s
          FROM sets LEFT JOIN grasps g ON g.grasp_set_id = sets.id
          GROUP BY sets.method, sets.alpha_deg
-         ORDER BY sets.method, sets.alpha_deg"
+         ORDER BY sets.method, sets.alpha_deg",
     );
     Ok(sqlx::query_as::<_, SetMetric>(sqlx::AssertSqlSafe(sql))
         .bind(filter.project_id)
@@ -691,7 +691,7 @@ pub async fn set_objects(
         "SELECT DISTINCT o.id, o.name FROM grasp_sets s JOIN objects o ON o.id = s.object_id
          WHERE (?1 IS NULL OR s.project_id = ?1) AND (?2 IS NULL OR s.project_id IN
                 (SELECT project_id FROM project_members WHERE user_id = ?2))
-         ORDER BY o.name LIMIT 500"
+         ORDER BY o.name LIMIT 500",
     );
     Ok(sqlx::query_as(sqlx::AssertSqlSafe(sql))
         .bind(project_id)
