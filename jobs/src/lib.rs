@@ -23,7 +23,7 @@ pub mod testkit;
 pub use context::JobContext;
 pub use error::JobError;
 pub use kind::{CommitContext, JobFailure, JobKind, Registry};
-pub use kinds::{product_registry, standard_registry};
+pub use kinds::{product_registry, product_registry_with, standard_registry};
 pub use pool::{PoolSnapshot, WorkerConfig, WorkerPool};
 pub use queue::{Queue, QueueConfig};
 pub use record::{AttemptError, JobEvent, JobFilter, JobId, JobPage, JobRecord, JobStatus, NewJob};

@@ -8,7 +8,7 @@ use std::time::Duration;
 use serde_json::json;
 
 use capgrasp_jobs::{
-    JobError, JobStatus, NewJob, Queue, WorkerConfig, WorkerPool, product_registry,
+    JobError, JobStatus, NewJob, Queue, WorkerConfig, WorkerPool, product_registry_with,
 };
 use capgrasp_store::objects::{BoundingBox, NewObject, insert_object};
 use capgrasp_store::{BlobStore, grasp_sets, projects, users};
@@ -49,9 +49,13 @@ struct World {
 async fn world() -> World {
     let (dir, url) = temp_db();
     let blobs = BlobStore::open(dir.path().join("blobs")).unwrap();
-    let queue = Queue::connect(&url, product_registry(blobs.clone()), fast_config())
-        .await
-        .unwrap();
+    let queue = Queue::connect(
+        &url,
+        product_registry_with(blobs.clone(), None),
+        fast_config(),
+    )
+    .await
+    .unwrap();
     let db = queue.pool();
     let user = users::create_user(db, "alice", None, false).await.unwrap();
     let project = projects::create_project(db, "grasping", "", user.id)

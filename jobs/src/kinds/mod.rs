@@ -7,9 +7,13 @@ mod sample;
 mod testing;
 
 pub use evaluate::{Evaluate, EvaluatePayload};
-pub use sample::{ConeSpec, SAMPLE_METHODS, Sample, SamplePayload};
+pub use sample::{ConeSpec, Sample, SamplePayload};
 pub use testing::{Noop, NoopPayload, Sleep, SleepPayload};
 
+use std::path::Path;
+use std::sync::Arc;
+
+use capgrasp_methods::registry::Registry as Methods;
 use capgrasp_store::BlobStore;
 
 use crate::kind::Registry;
@@ -20,9 +24,19 @@ pub fn standard_registry() -> Registry {
 }
 
 /// Every kind this build can run, reading objects' original files from `blobs`: what
-/// `capgrasp serve` and `capgrasp worker` register.
+/// `capgrasp serve` and `capgrasp worker` register. CAPGrasp weights come from
+/// `capgrasp_models::weights::default_weights_dir()` (`CAPGRASP_WEIGHTS`); without them
+/// only the geometric methods are offered.
 pub fn product_registry(blobs: BlobStore) -> Registry {
+    let weights = capgrasp_models::weights::default_weights_dir();
+    product_registry_with(blobs, Some(&weights))
+}
+
+/// [`product_registry`] with CAPGrasp weights from `weights_dir` (`None`: geometric
+/// methods only).
+pub fn product_registry_with(blobs: BlobStore, weights_dir: Option<&Path>) -> Registry {
+    let methods = Arc::new(Methods::standard(weights_dir));
     standard_registry()
         .with(Evaluate::new(blobs.clone()))
-        .with(Sample::new(blobs))
+        .with(Sample::new(blobs, methods))
 }
