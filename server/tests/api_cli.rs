@@ -183,8 +183,8 @@ async fn python_example_client_uploads_waits_and_downloads() {
         panic!("python3 is needed for the example client's test");
     }
     let s = TestServer::start().await;
-    let scan = s.dir.join("cube.xyz");
-    std::fs::write(&scan, cube_xyz()).unwrap();
+    let scan = s.dir.join("blob.obj");
+    std::fs::write(&scan, blob_obj()).unwrap();
     let out_dir = s.dir.join("downloads");
     let script = concat!(
         env!("CARGO_MANIFEST_DIR"),
@@ -192,20 +192,22 @@ async fn python_example_client_uploads_waits_and_downloads() {
     );
     let base = s.base.clone();
     let out_dir2 = out_dir.clone();
+    // The real flow: upload, sample with the analytic antipodal method in a cone, follow
+    // the SSE stream, download the grasp set.
+    let payload = r#"{"method": "antipodal", "n": 20, "constraint": {"axis": [0, 0, 1], "half_angle_deg": 90}}"#;
     let out = tokio::task::spawn_blocking(move || {
         Command::new("python3")
             .arg(script)
             .arg(&scan)
             .args([
+                "--scale",
+                "0.015",
                 "--url",
                 &base,
                 "--token",
                 ADMIN_TOKEN,
-                "--kind",
-                "sleep",
                 "--payload",
-                r#"{"ms": 300}"#,
-                "--no-object",
+                payload,
                 "--out",
             ])
             .arg(&out_dir2)
@@ -221,15 +223,20 @@ async fn python_example_client_uploads_waits_and_downloads() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(stdout.contains("uploaded object"), "{stdout}");
+    assert!(stdout.contains("(sample)"), "{stdout}");
     assert!(stdout.contains("succeeded"), "{stdout}");
-    assert!(
-        stdout.contains("progress") || stdout.contains("running"),
-        "events shown: {stdout}"
-    );
-    let clouds: Vec<_> = std::fs::read_dir(&out_dir).unwrap().collect();
-    assert_eq!(clouds.len(), 1);
-    let cloud = std::fs::read(clouds[0].as_ref().unwrap().path()).unwrap();
-    assert_eq!(cloud.len(), 8 * 12);
+    let mut names: Vec<String> = std::fs::read_dir(&out_dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names.len(), 3, "{names:?}");
+    let csv = names.iter().find(|n| n.ends_with(".csv")).unwrap();
+    let csv = std::fs::read_to_string(out_dir.join(csv)).unwrap();
+    assert!(csv.lines().count() > 1, "the grasp set has grasps: {csv}");
+    assert!(csv.lines().skip(1).all(|l| l.contains(",antipodal,")));
+    let cloud = names.iter().find(|n| n.ends_with(".f32")).unwrap();
+    assert_eq!(std::fs::read(out_dir.join(cloud)).unwrap().len() % 12, 0);
 
     // Problems surface as a clear error and exit code 2.
     let broken = s.dir.join("broken.ply");
