@@ -103,7 +103,10 @@ fn timeless(mut rs: Vec<UnitRecord>) -> Vec<UnitRecord> {
 }
 
 /// Trapezoid AUC written out independently of the crate's curve code.
-fn auc_by_hand(mut grasps: Vec<(f32, bool, Vec<(String, u32)>)>, ground_truth: usize) -> f64 {
+/// (score, success, covered (object, ground-truth index) pairs).
+type Judged = (f32, bool, Vec<(String, u32)>);
+
+fn auc_by_hand(mut grasps: Vec<Judged>, ground_truth: usize) -> f64 {
     if grasps.is_empty() || ground_truth == 0 {
         return 0.0;
     }

@@ -83,9 +83,8 @@ impl BenchConfig {
             return bad(format!("sector {s} is listed twice"));
         }
         let c = &self.coverage;
-        if !(c.max_angle_deg > 0.0 && c.max_angle_deg.is_finite())
-            || !(c.max_distance_m > 0.0 && c.max_distance_m.is_finite())
-        {
+        let positive = |v: f64| v > 0.0 && v.is_finite();
+        if !positive(c.max_angle_deg) || !positive(c.max_distance_m) {
             return bad("the coverage thresholds must be positive".into());
         }
         self.eval

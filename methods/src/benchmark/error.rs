@@ -12,7 +12,7 @@ pub enum BenchError {
         object: String,
         method: String,
         #[source]
-        source: crate::method::MethodError,
+        source: Box<crate::method::MethodError>,
     },
     #[error("{path}: {source}")]
     Io {
@@ -37,7 +37,7 @@ impl BenchError {
         match self {
             Self::BadInput(_) => true,
             Self::Method { source, .. } => matches!(
-                source,
+                **source,
                 crate::method::MethodError::BadInput(_)
                     | crate::method::MethodError::Unknown { .. }
                     | crate::method::MethodError::Unavailable { .. }

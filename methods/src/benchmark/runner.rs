@@ -208,7 +208,7 @@ fn run_unit(
             source => BenchError::Method {
                 object: object.name.clone(),
                 method: method.name().to_string(),
-                source,
+                source: Box::new(source),
             },
         })?;
     let sample_ms = t0.elapsed().as_secs_f64() * 1e3;
