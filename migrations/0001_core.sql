@@ -108,6 +108,7 @@ INSERT INTO methods (name, description) VALUES
     ('capgrasp-nr', 'CAPGrasp: approach-constrained CVAE sampler, no refinement'),
     ('capgrasp-cr', 'CAPGrasp with constrained Metropolis-Hastings refinement'),
     ('capgrasp-ur', 'CAPGrasp with unconstrained Metropolis-Hastings refinement'),
+    ('capgrasp-gr', 'CAPGrasp with discriminator-gradient refinement projected into the cone'),
     ('graspnet-filter', 'Unconstrained 6-DoF GraspNet-style sampler, grasps outside the cone discarded'),
     ('graspnet-filter-ur', 'graspnet-filter with unconstrained refinement'),
     ('gonet-discrete', 'GoNet-style sampler conditioned on discrete approach bins'),

@@ -18,14 +18,19 @@ impl CapGrasp {
     }
 }
 
+/// The registered name of the CAPGrasp variant with this refinement.
+pub fn variant_name(refine: RefineMode) -> &'static str {
+    match refine {
+        RefineMode::None => "capgrasp-nr",
+        RefineMode::Unconstrained => "capgrasp-ur",
+        RefineMode::Constrained => "capgrasp-cr",
+        RefineMode::Gradient => "capgrasp-gr",
+    }
+}
+
 impl Method for CapGrasp {
     fn name(&self) -> &'static str {
-        match self.refine {
-            RefineMode::None => "capgrasp-nr",
-            RefineMode::Unconstrained => "capgrasp-ur",
-            RefineMode::Constrained => "capgrasp-cr",
-            RefineMode::Gradient => "capgrasp-gr",
-        }
+        variant_name(self.refine)
     }
 
     fn summary(&self) -> &'static str {

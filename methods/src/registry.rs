@@ -44,8 +44,9 @@ impl Registry {
     }
 
     fn mark_capgrasp_unavailable(&mut self, reason: String) {
-        for name in ["capgrasp-nr", "capgrasp-ur", "capgrasp-cr"] {
-            self.unavailable.insert(name, reason.clone());
+        for mode in CAPGRASP_VARIANTS {
+            self.unavailable
+                .insert(crate::capgrasp::variant_name(mode), reason.clone());
         }
     }
 

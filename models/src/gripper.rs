@@ -118,7 +118,12 @@ impl Gripper {
                 "finger z ranges must be increasing".into(),
             ));
         }
-        if self.palm.half_extents.iter().any(|v| !v.is_finite() || *v <= 0.0) {
+        if self
+            .palm
+            .half_extents
+            .iter()
+            .any(|v| !v.is_finite() || *v <= 0.0)
+        {
             return Err(GripperError::Invalid(
                 "palm half extents must be positive".into(),
             ));

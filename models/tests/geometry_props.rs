@@ -22,11 +22,19 @@ fn axis() -> impl Strategy<Value = Unit<Vector3<f64>>> {
 }
 
 fn grasp() -> impl Strategy<Value = Grasp> {
-    (unit_vector(), -3.1f64..3.1, -1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0).prop_map(
-        |(ax, ang, x, y, z)| {
-            Grasp::new(UnitQuaternion::from_axis_angle(&ax, ang), Vector3::new(x, y, z))
-        },
+    (
+        unit_vector(),
+        -3.1f64..3.1,
+        -1.0f64..1.0,
+        -1.0f64..1.0,
+        -1.0f64..1.0,
     )
+        .prop_map(|(ax, ang, x, y, z)| {
+            Grasp::new(
+                UnitQuaternion::from_axis_angle(&ax, ang),
+                Vector3::new(x, y, z),
+            )
+        })
 }
 
 proptest! {

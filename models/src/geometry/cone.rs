@@ -85,7 +85,8 @@ struct ConeRepr {
 impl<'de> Deserialize<'de> for Cone {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let r = ConeRepr::deserialize(d)?;
-        Cone::from_degrees(Vector3::from(r.axis), r.half_angle_deg).map_err(serde::de::Error::custom)
+        Cone::from_degrees(Vector3::from(r.axis), r.half_angle_deg)
+            .map_err(serde::de::Error::custom)
     }
 }
 

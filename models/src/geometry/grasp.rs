@@ -1,4 +1,7 @@
-use nalgebra::{Isometry3, Matrix3, Matrix4, Point3, Quaternion, Rotation3, Translation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{
+    Isometry3, Matrix3, Matrix4, Point3, Quaternion, Rotation3, Translation3, Unit, UnitQuaternion,
+    Vector3,
+};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use super::error::{GeometryError, check_finite};
@@ -28,9 +31,14 @@ impl Grasp {
         check_finite("grasp position", &p)?;
         let quat = Quaternion::new(q[0], q[1], q[2], q[3]);
         if quat.norm() < 1e-9 {
-            return Err(GeometryError::ZeroVector { what: "grasp quaternion" });
+            return Err(GeometryError::ZeroVector {
+                what: "grasp quaternion",
+            });
         }
-        Ok(Self::new(UnitQuaternion::from_quaternion(quat), Vector3::from(p)))
+        Ok(Self::new(
+            UnitQuaternion::from_quaternion(quat),
+            Vector3::from(p),
+        ))
     }
 
     /// Scalar-first quaternion with a non-negative scalar part (q and -q are the same rotation).
@@ -107,7 +115,11 @@ impl Grasp {
     }
 
     pub fn is_finite(&self) -> bool {
-        self.rotation.coords.iter().chain(self.position.iter()).all(|v| v.is_finite())
+        self.rotation
+            .coords
+            .iter()
+            .chain(self.position.iter())
+            .all(|v| v.is_finite())
     }
 }
 

@@ -9,9 +9,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod bench;
 mod dataset;
 mod evaluate;
-mod bench;
 mod inspect;
 mod sample;
 mod serve;

@@ -1,11 +1,14 @@
-//! `capgrasp sample --object FILE --axis X,Y,Z --alpha DEG`: CAPGrasp grasps whose
-//! approach lies in a cone, scored by the discriminator, optionally refined.
+//! `capgrasp sample --object FILE --axis X,Y,Z --alpha DEG`: grasps whose approach
+//! lies in a cone, from any registered method (CAPGrasp by default, scored by the
+//! discriminator and optionally refined). The same `capgrasp_methods::Registry` serves
+//! the `sample` job kind.
 
 use std::path::PathBuf;
 
+use capgrasp_methods::{MethodError, ObjectInput, Registry, SampleRequest};
 use capgrasp_models::task::Silent;
 use capgrasp_models::weights::default_weights_dir;
-use capgrasp_models::{Cone, ModelError, RefineMode, Sampler};
+use capgrasp_models::{Cone, ModelError, RefineMode};
 use capgrasp_scan::{ReadOptions, read_path};
 use nalgebra::Vector3;
 
@@ -13,6 +16,20 @@ use super::{CliError, Report};
 
 /// Points taken from the object (meshes are surface-sampled) before the sampler's FPS.
 const CLOUD_POINTS: usize = 2048;
+
+/// `capgrasp` picks the CAPGrasp variant from `--refine`; other names are used as they
+/// are and take no refinement flag.
+fn method_name(method: &str, refine: RefineMode) -> Result<String, CliError> {
+    if method == "capgrasp" {
+        return Ok(capgrasp_methods::capgrasp::variant_name(refine).to_string());
+    }
+    if refine != RefineMode::None {
+        return Err(CliError::bad_input(format!(
+            "--refine applies to `--method capgrasp` only; {method} has its own (use e.g. capgrasp-cr)"
+        )));
+    }
+    Ok(method.to_string())
+}
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -34,8 +51,9 @@ pub struct Args {
     /// Refinement with the discriminator.
     #[arg(long, default_value = "none", value_parser = ["none", "unconstrained", "constrained", "gradient"])]
     pub refine: String,
-    /// Sampling method (only CAPGrasp is built in).
-    #[arg(long, default_value = "capgrasp", value_parser = ["capgrasp"])]
+    /// Sampling method: `capgrasp` (the variant follows --refine), or a registered
+    /// name such as `capgrasp-cr` or `antipodal`.
+    #[arg(long, default_value = "capgrasp")]
     pub method: String,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -77,25 +95,40 @@ pub fn run(args: Args) -> Result<Report, CliError> {
     let scan = read_path(&args.object, &ReadOptions::with_scale(args.scale)).map_err(|e| {
         CliError::bad_input(format!("cannot read object {}: {e}", args.object.display()))
     })?;
-    let cloud = scan.to_cloud(CLOUD_POINTS, args.seed).points;
+    let method = method_name(&args.method, refine)?;
     let weights = args.weights.clone().unwrap_or_else(default_weights_dir);
-    let sampler = Sampler::load(&weights).map_err(|e| {
-        let msg = format!("{e} (train weights with `capgrasp train`, or pass --weights DIR)");
-        if args.weights.is_some() {
+    let registry = Registry::standard(Some(&weights));
+    let sampler = registry.get(&method).map_err(|e| {
+        let msg = match &e {
+            MethodError::Unavailable { .. } => {
+                format!("{e} (train weights with `capgrasp train`, or pass --weights DIR)")
+            }
+            _ => e.to_string(),
+        };
+        if args.weights.is_some() || !matches!(e, MethodError::Unavailable { .. }) {
             CliError::BadInput(msg)
         } else {
             CliError::Failed(anyhow::anyhow!(msg))
         }
     })?;
+    let input = ObjectInput::from_scan(&scan, CLOUD_POINTS, args.seed);
+    let request = SampleRequest {
+        cone,
+        n: args.n,
+        seed: args.seed,
+    };
     let out = sampler
-        .sample(&cloud, &cone, args.n, refine, args.seed, &Silent)
+        .sample(&input, &request, &Silent)
         .map_err(|e| match e {
-            ModelError::BadInput(_) | ModelError::Geometry(_) => CliError::bad_input(e),
+            MethodError::BadInput(_)
+            | MethodError::Model(ModelError::BadInput(_) | ModelError::Geometry(_)) => {
+                CliError::bad_input(e)
+            }
             other => CliError::Failed(other.into()),
         })?;
     let json = serde_json::json!({
         "object": args.object.display().to_string(),
-        "method": args.method,
+        "method": method,
         "cone": {"axis": [cone.axis().x, cone.axis().y, cone.axis().z], "half_angle_deg": cone.half_angle_deg()},
         "refine": refine,
         "seed": args.seed,
