@@ -164,6 +164,8 @@ test('create a cone, set its half-angle and find it saved', async () => {
 
 test('sample grasps with live progress and see them drawn', async (t) => {
   const before = await canvasPixels(page);
+  // The geometric sampler needs no trained weights, so it runs on every build.
+  await page.selectOption(byTestId('sample-method'), 'antipodal');
   await page.fill(byTestId('sample-n'), '60');
   const enq = page.waitForResponse((r) => r.url().endsWith('/api/v1/jobs') && r.request().method() === 'POST');
   await page.click(byTestId('sample-run'));
@@ -364,7 +366,13 @@ test('simulated outcomes colour the grasps and show in the inspector', async () 
   await page.reload();
   await waitForObjectLoaded('blob-003');
   await page.waitForFunction(() => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === 40);
-  assert.equal(await page.textContent(byTestId('sim-summary')), 'simulated 10: 5 held (50%)');
+  // The evaluation job above stored real outcomes on every grasp; the first ten now
+  // carry the patched ones. The summary counts what the server has.
+  const stored = (await server.api('GET', `/grasp-sets/${state.fixtureSet.id}`)).json.grasps;
+  const nSim = stored.filter((g) => g.sim_outcome !== null && g.sim_outcome !== undefined).length;
+  const nHeld = stored.filter((g) => g.sim_outcome?.success === true).length;
+  assert.ok(nSim >= 10 && nHeld >= 5, `outcomes not stored: ${nSim} simulated, ${nHeld} held`);
+  assert.equal(await page.textContent(byTestId('sim-summary')), `simulated ${nSim}: ${nHeld} held (${Math.round((100 * nHeld) / nSim)}%)`);
   await settle(page);
   const byScore = await canvasPixels(page);
   await page.selectOption(byTestId('grasp-color'), 'sim');
