@@ -5,13 +5,12 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
+use super::progress::ProgressTask;
 use capgrasp_methods::Registry;
 use capgrasp_methods::benchmark::{
     self, BenchConfig, BenchError, CloudSource, DEFAULT_GRASPS_PER_SECTOR, ResultsDir, RunReport,
 };
 use capgrasp_methods::sectors::SECTOR_COUNT;
-use capgrasp_models::task::Task;
-use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{CliError, Report};
 
@@ -49,20 +48,6 @@ pub struct Args {
     /// Weights folder of the CAPGrasp sampler (for the capgrasp-* methods).
     #[arg(long, env = "CAPGRASP_WEIGHTS")]
     pub weights: Option<PathBuf>,
-}
-
-/// Progress on stderr; hidden automatically when stderr is not a terminal.
-struct Bar(ProgressBar);
-
-impl Task for Bar {
-    fn progress(&self, fraction: f64, message: &str) {
-        self.0
-            .set_position((fraction.clamp(0.0, 1.0) * 1000.0).round() as u64);
-        self.0.set_message(message.to_string());
-    }
-    fn is_cancelled(&self) -> bool {
-        false
-    }
 }
 
 fn to_cli(e: BenchError) -> CliError {
@@ -110,14 +95,9 @@ pub fn run(args: Args) -> Result<Report, CliError> {
     let objects =
         benchmark::load_held_out(&args.dataset, args.objects, args.cloud).map_err(to_cli)?;
     let results = ResultsDir::open(&out, &config.fingerprint()).map_err(to_cli)?;
-    let bar = ProgressBar::new(1000).with_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {percent:>3}% eta {eta} {msg}")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    let task = Bar(bar);
+    let task = ProgressTask::new();
     let report = benchmark::run(&objects, &registry, &config, &results, &task).map_err(to_cli)?;
-    task.0.finish_and_clear();
+    task.finish();
     Ok(Report {
         human: human(&report, &out),
         json: json(&report, &args, &out),

@@ -3,10 +3,9 @@
 
 use std::path::PathBuf;
 
+use super::progress::ProgressTask;
 use capgrasp_dataset::acronym::import_acronym;
 use capgrasp_dataset::{DatasetError, ObjectSource, Recipe, generate, stats};
-use capgrasp_models::task::Task;
-use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{CliError, Report};
 
@@ -73,29 +72,6 @@ pub struct ImportArgs {
     pub views: usize,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-}
-
-struct Bar(ProgressBar);
-
-impl Task for Bar {
-    fn progress(&self, fraction: f64, message: &str) {
-        self.0
-            .set_position((fraction.clamp(0.0, 1.0) * 1000.0) as u64);
-        self.0.set_message(message.to_string());
-    }
-    fn is_cancelled(&self) -> bool {
-        false
-    }
-}
-
-fn bar() -> ProgressBar {
-    let b = ProgressBar::new(1000);
-    b.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {percent:>3}% {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    b
 }
 
 fn dataset_error(e: DatasetError) -> CliError {
@@ -175,9 +151,9 @@ pub fn run(args: Args) -> Result<Report, CliError> {
     match args.command {
         Sub::Generate(a) => {
             let recipe = build_recipe(&a)?;
-            let b = bar();
-            let report = generate(&recipe, &a.out, &Bar(b.clone())).map_err(dataset_error)?;
-            b.finish_and_clear();
+            let task = ProgressTask::new();
+            let report = generate(&recipe, &a.out, &task).map_err(dataset_error)?;
+            task.finish();
             let human = format!(
                 "dataset in {}: {} objects ({} made now, {} already done, {} files left out) in {:.1} s\n{}",
                 report.out_dir,
@@ -201,17 +177,17 @@ pub fn run(args: Args) -> Result<Report, CliError> {
             })
         }
         Sub::ImportAcronym(a) => {
-            let b = bar();
+            let task = ProgressTask::new();
             let report = import_acronym(
                 &a.files,
                 a.meshes.as_deref(),
                 &a.out,
                 a.views,
                 a.seed,
-                &Bar(b.clone()),
+                &task,
             )
             .map_err(dataset_error)?;
-            b.finish_and_clear();
+            task.finish();
             let human = format!(
                 "imported {} ACRONYM objects ({} grasps, {:.1}% successful) into {}\n",
                 report.objects,

@@ -13,6 +13,7 @@ mod bench;
 mod dataset;
 mod evaluate;
 mod inspect;
+mod progress;
 mod sample;
 mod serve;
 mod token;

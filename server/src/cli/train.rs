@@ -3,14 +3,13 @@
 
 use std::path::{Path, PathBuf};
 
+use super::progress::ProgressTask;
 use capgrasp_dataset::format::Split;
 use capgrasp_dataset::training::load_training_set;
 use capgrasp_models::ModelError;
-use capgrasp_models::task::Task;
 use capgrasp_models::train::{
     DiscriminatorTrainConfig, SamplerTrainConfig, TrainReport, train_discriminator, train_sampler,
 };
-use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{CliError, Report};
 
@@ -40,20 +39,6 @@ pub struct Args {
     pub restart: bool,
 }
 
-/// The CLI's progress bar as a [`Task`].
-struct Bar(ProgressBar);
-
-impl Task for Bar {
-    fn progress(&self, fraction: f64, message: &str) {
-        self.0
-            .set_position((fraction.clamp(0.0, 1.0) * 1000.0) as u64);
-        self.0.set_message(message.to_string());
-    }
-    fn is_cancelled(&self) -> bool {
-        false
-    }
-}
-
 fn read_config<T: serde::de::DeserializeOwned + Default>(
     path: Option<&Path>,
 ) -> Result<T, CliError> {
@@ -78,13 +63,7 @@ fn model_error(e: ModelError) -> CliError {
 pub fn run(args: Args) -> Result<Report, CliError> {
     // The bar draws on stderr (and not at all when it is not a terminal), so `--json`
     // output on stdout stays one object.
-    let bar = ProgressBar::new(1000);
-    bar.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {percent:>3}% {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    let task = Bar(bar.clone());
+    let task = ProgressTask::new();
     // The dataset crate's loader: stored views, labels, antipodal failures as hard negatives.
     let set = load_training_set(&args.data, Split::Train, &task).map_err(|e| {
         CliError::bad_input(format!("cannot load dataset {}: {e}", args.data.display()))
@@ -104,7 +83,7 @@ pub fn run(args: Args) -> Result<Report, CliError> {
             (r, serde_json::to_value(&cfg).unwrap_or_default())
         }
     };
-    bar.finish_and_clear();
+    task.finish();
     let mut human = format!(
         "trained the {:?} on {} objects ({} positives, {} failures, {} hard negatives) in {:.0} s; checkpoints in {}\n",
         args.network, summary.objects, summary.positives, summary.failures, summary.hard_negatives, report.elapsed_s, args.out.display()
