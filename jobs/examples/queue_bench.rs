@@ -68,7 +68,7 @@ async fn main() -> Result<(), Box<dyn std::error::Error>> {
             ..WorkerConfig::default()
         },
     )?;
-    let mut events = queue.subscribe();
+    let mut events = queue.subscribe().await?;
     let mut latencies = Vec::new();
     let mut ids = Vec::new();
     for _ in 0..200 {

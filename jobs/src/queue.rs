@@ -4,7 +4,7 @@
 //! `(id, lease_owner, attempts)`, so a worker whose lease expired can neither renew,
 //! report, nor complete the job once another worker claimed it.
 
-use std::sync::{Arc, Mutex, Weak};
+use std::sync::{Arc, Weak};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use chrono::{DateTime, Utc};
@@ -96,7 +96,9 @@ struct Inner {
     limits_json: String,
     config: QueueConfig,
     events: broadcast::Sender<JobEvent>,
-    feed_running: Mutex<bool>,
+    /// Whether the feed task runs; async so `subscribe` can hold it while it reads the
+    /// feed's starting cursor.
+    feed_running: tokio::sync::Mutex<bool>,
     wake_feed: Arc<Notify>,
     wake_workers: Notify,
 }
@@ -131,7 +133,7 @@ impl Queue {
                 limits_json,
                 config,
                 events,
-                feed_running: Mutex::new(false),
+                feed_running: tokio::sync::Mutex::new(false),
                 wake_feed: Arc::new(Notify::new()),
                 wake_workers: Notify::new(),
             }),
@@ -334,22 +336,27 @@ impl Queue {
 
     /// Live events of all jobs, as they commit (from this process and from any other
     /// worker process on the database). Filter by `job_id` on the receiving side. Must be
-    /// called inside a Tokio runtime. A receiver that lags behind gets
-    /// `RecvError::Lagged`: catch up with [`Queue::events_after`].
-    pub fn subscribe(&self) -> broadcast::Receiver<JobEvent> {
+    /// called inside a Tokio runtime. Every event committed after this returns reaches the
+    /// receiver, so "subscribe, then read the backlog with [`Queue::events_after`]" misses
+    /// nothing. A receiver that lags behind gets `RecvError::Lagged`: catch up with
+    /// [`Queue::events_after`].
+    pub async fn subscribe(&self) -> Result<broadcast::Receiver<JobEvent>, JobError> {
         let receiver = self.inner.events.subscribe();
-        let mut running = self
-            .inner
-            .feed_running
-            .lock()
-            .unwrap_or_else(|e| e.into_inner());
+        let mut running = self.inner.feed_running.lock().await;
         if !*running {
+            // The feed starts after the newest event committed now; reading that cursor
+            // here (not in the spawned task) closes the window in which an event could
+            // commit after the caller's backlog read but before the feed's first look.
+            let start: Option<i64> = sqlx::query_scalar("SELECT max(id) FROM job_events")
+                .fetch_one(&self.inner.pool)
+                .await?;
             match tokio::runtime::Handle::try_current() {
                 Ok(handle) => {
                     *running = true;
                     handle.spawn(run_feed(
                         Arc::downgrade(&self.inner),
                         self.inner.wake_feed.clone(),
+                        start.unwrap_or(0),
                     ));
                 }
                 Err(_) => tracing::warn!(
@@ -357,7 +364,7 @@ impl Queue {
                 ),
             }
         }
-        receiver
+        Ok(receiver)
     }
 
     /// Stored events of one job with an id above `after` (all when `None`), oldest first,
@@ -679,12 +686,12 @@ impl Queue {
 
 /// Pushes committed `job_events` rows to subscribers. One per queue while anyone listens;
 /// woken at once by this process's writes, polling for other processes' writes.
-async fn run_feed(inner: Weak<Inner>, wake: Arc<Notify>) {
-    let mut last_id: Option<i64> = None;
+async fn run_feed(inner: Weak<Inner>, wake: Arc<Notify>, start_after: i64) {
+    let mut last_id = start_after;
     loop {
         let Some(queue) = inner.upgrade() else { return };
         {
-            let mut running = queue.feed_running.lock().unwrap_or_else(|e| e.into_inner());
+            let mut running = queue.feed_running.lock().await;
             if queue.events.receiver_count() == 0 {
                 *running = false;
                 return;
@@ -692,33 +699,25 @@ async fn run_feed(inner: Weak<Inner>, wake: Arc<Notify>) {
         }
         let poll = queue.config.event_poll_interval;
         let mut full_batch = false;
-        let fetched = match last_id {
-            None => sqlx::query_scalar::<_, Option<i64>>("SELECT max(id) FROM job_events")
-                .fetch_one(&queue.pool)
-                .await
-                .map(|max| {
-                    last_id = Some(max.unwrap_or(0));
-                }),
-            Some(after) => sqlx::query(
-                "SELECT id, job_id, kind, data, created_at FROM job_events WHERE id > ?1 ORDER BY id LIMIT ?2",
-            )
-            .bind(after)
-            .bind(EVENT_BATCH)
-            .fetch_all(&queue.pool)
-            .await
-            .map(|rows| {
-                full_batch = rows.len() as i64 == EVENT_BATCH;
-                for row in &rows {
-                    match event_from_row(row) {
-                        Ok(event) => {
-                            last_id = Some(event.id);
-                            let _ = queue.events.send(event);
-                        }
-                        Err(e) => tracing::error!("skipping unreadable job event: {e}"),
+        let fetched = sqlx::query(
+            "SELECT id, job_id, kind, data, created_at FROM job_events WHERE id > ?1 ORDER BY id LIMIT ?2",
+        )
+        .bind(last_id)
+        .bind(EVENT_BATCH)
+        .fetch_all(&queue.pool)
+        .await
+        .map(|rows| {
+            full_batch = rows.len() as i64 == EVENT_BATCH;
+            for row in &rows {
+                match event_from_row(row) {
+                    Ok(event) => {
+                        last_id = event.id;
+                        let _ = queue.events.send(event);
                     }
+                    Err(e) => tracing::error!("skipping unreadable job event: {e}"),
                 }
-            }),
-        };
+            }
+        });
         if let Err(e) = fetched {
             tracing::warn!("job event feed: {e}");
         }

@@ -336,7 +336,7 @@ async fn cancelling_a_long_job_stops_it_within_two_seconds() {
 async fn events_are_pushed_live_persisted_throttled_and_resumable() {
     let (_dir, url) = temp_db();
     let queue = standard_queue(&url).await;
-    let mut live = queue.subscribe();
+    let mut live = queue.subscribe().await.unwrap();
     let pool = WorkerPool::start(
         queue.clone(),
         WorkerConfig {
@@ -644,4 +644,26 @@ async fn a_cancelled_run_may_commit_a_result_marked_partial() {
     assert_eq!(done.result.as_ref().unwrap()["partial"], json!(true));
     assert!(done.result.unwrap()["steps"].as_u64().unwrap() < 10_000);
     pool.shutdown(Duration::from_secs(2)).await;
+}
+
+/// The SSE handler's pattern: subscribe, then write. An event committed right after
+/// `subscribe` returns must reach the receiver even though the feed task has not yet
+/// run (the feed used to pick its start cursor lazily and could skip it).
+#[tokio::test]
+async fn an_event_committed_right_after_subscribe_is_delivered() {
+    for _ in 0..5 {
+        let (_dir, url) = temp_db();
+        let queue = standard_queue(&url).await;
+        let mut live = queue.subscribe().await.unwrap();
+        let job = queue
+            .enqueue(NewJob::new("sleep", json!({ "ms": 5 })))
+            .await
+            .unwrap();
+        let event = tokio::time::timeout(Duration::from_secs(5), live.recv())
+            .await
+            .expect("the queued event arrives")
+            .unwrap();
+        assert_eq!(event.job_id, job.id);
+        assert_eq!(event.kind, "queued");
+    }
 }

@@ -251,7 +251,7 @@ pub async fn events(
         None => q.after,
     };
     // Subscribe before reading the backlog so nothing committed in between is missed.
-    let rx = state.queue.subscribe();
+    let rx = state.queue.subscribe().await?;
     let backlog = backlog(&state.queue, id, last).await?;
     let finished = job.status.is_terminal() && backlog.is_empty();
     let feed = Feed {
