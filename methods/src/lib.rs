@@ -7,6 +7,8 @@ pub mod benchmark;
 pub mod capgrasp;
 pub mod coverage;
 pub mod curve;
+pub mod gonet;
+pub mod graspnet;
 pub mod method;
 pub mod registry;
 pub mod sectors;

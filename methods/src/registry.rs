@@ -9,6 +9,7 @@ use capgrasp_models::sampler::{RefineMode, Sampler};
 use crate::antipodal::Antipodal;
 use crate::capgrasp::CapGrasp;
 use crate::method::{Method, MethodError};
+use crate::{gonet, graspnet};
 
 #[derive(Clone, Default)]
 pub struct Registry {
@@ -40,7 +41,29 @@ impl Registry {
             Some(Err(e)) => r.mark_capgrasp_unavailable(e.to_string()),
             None => r.mark_capgrasp_unavailable("no weights directory configured".into()),
         }
+        // Learned baselines: their samplers in sub-folders, CAPGrasp's discriminator.
+        r.register_loaded(
+            &[graspnet::NAME, graspnet::NAME_UR],
+            graspnet::load(weights_dir),
+        );
+        r.register_loaded(&[gonet::NAME], gonet::load(weights_dir));
         r
+    }
+
+    /// Register the methods a loader built, or list `names` as unavailable with its reason.
+    pub fn register_loaded(
+        &mut self,
+        names: &[&'static str],
+        loaded: Result<Vec<Arc<dyn Method>>, String>,
+    ) {
+        match loaded {
+            Ok(methods) => methods.into_iter().for_each(|m| self.register(m)),
+            Err(reason) => {
+                for name in names {
+                    self.unavailable.insert(name, reason.clone());
+                }
+            }
+        }
     }
 
     fn mark_capgrasp_unavailable(&mut self, reason: String) {
@@ -92,5 +115,9 @@ mod tests {
         assert!(e.contains("antipodal"), "{e}");
         let e = r.get("capgrasp-cr").err().unwrap().to_string();
         assert!(e.contains("no weights"), "{e}");
+        for name in ["graspnet-filter", "graspnet-filter-ur", "gonet-discrete"] {
+            let e = r.get(name).err().unwrap().to_string();
+            assert!(e.contains("not available"), "{e}");
+        }
     }
 }

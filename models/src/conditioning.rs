@@ -1,14 +1,17 @@
 //! Preparing clouds and grasps for the networks: resampling, centring, the on-the-fly
-//! cone labels of Algorithm 1, and conversions between nalgebra and tensor layouts.
+//! cone labels of Algorithm 1, GoNet's discrete approach bins, and conversions between
+//! nalgebra and tensor layouts.
 
 use candle_core::Tensor;
 use nalgebra::{Isometry3, Point3, Unit, UnitQuaternion, Vector3};
 use rand::Rng;
+use serde::{Deserialize, Serialize};
 
 use crate::error::ModelError;
 use crate::geometry::{
-    ApproachSpace, Grasp, PANDA_CONTROL_POINTS, control_points, symmetric_control_points,
+    ApproachSpace, Cone, Grasp, PANDA_CONTROL_POINTS, control_points, symmetric_control_points,
 };
+use crate::nets::cvae::Conditioning;
 use crate::nets::pointnet2::{ObjectGrouping, PointNet2Config, centroid, resample_cloud};
 
 /// A cloud resampled to the backbone's size, centred on its centroid (translation
@@ -60,6 +63,209 @@ impl PreparedCloud {
     pub fn grasp_from_approach(&self, space: &ApproachSpace, g: &Grasp) -> Grasp {
         let back = space.grasp_from_approach(g);
         Grasp::new(back.rotation, back.position + self.centroid)
+    }
+
+    /// A grasp of the input frame relative to the centroid (no rotation): the frame of
+    /// the unconditioned and binned CVAEs.
+    pub fn centre_grasp(&self, g: &Grasp) -> Grasp {
+        Grasp::new(g.rotation, g.position - self.centroid)
+    }
+
+    /// The inverse of [`PreparedCloud::centre_grasp`].
+    pub fn uncentre_grasp(&self, g: &Grasp) -> Grasp {
+        Grasp::new(g.rotation, g.position + self.centroid)
+    }
+}
+
+/// Most bins per axis (a 64 x 64 one-hot is already far finer than GoNet's).
+pub const MAX_BINS_PER_AXIS: usize = 64;
+
+/// GoNet's discretisation of approach directions, in the camera frame (y up): `yaw`
+/// equal bins of the azimuth `atan2(v.x, v.z)` over (-pi, pi] and `pitch` equal bins
+/// of the elevation `asin(v.y)` over [-pi/2, pi/2] (so -y, top-down, is pitch -pi/2).
+/// Bin `k = pitch_index * yaw + yaw_index`. Every direction has exactly one bin: the
+/// azimuth wraps (pi and -pi are bin 0's lower edge) and the poles (no azimuth,
+/// `atan2(0, 0) = 0`) belong to the first or last pitch row.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ApproachBins {
+    pub yaw: usize,
+    pub pitch: usize,
+}
+
+/// A bin's region: azimuth in [yaw.0, yaw.1), elevation in [pitch.0, pitch.1) (radians;
+/// the last pitch row includes pi/2).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BinRegion {
+    pub yaw: (f64, f64),
+    pub pitch: (f64, f64),
+}
+
+impl BinRegion {
+    /// Solid angle in steradians.
+    pub fn solid_angle(&self) -> f64 {
+        (self.yaw.1 - self.yaw.0) * (self.pitch.1.sin() - self.pitch.0.sin())
+    }
+}
+
+/// The unit direction at azimuth `yaw`, elevation `pitch` (inverse of `yaw_pitch`).
+pub fn direction_at(yaw: f64, pitch: f64) -> Vector3<f64> {
+    Vector3::new(
+        pitch.cos() * yaw.sin(),
+        pitch.sin(),
+        pitch.cos() * yaw.cos(),
+    )
+}
+
+/// Azimuth and elevation of a unit direction.
+pub fn yaw_pitch(v: &Vector3<f64>) -> (f64, f64) {
+    (v.x.atan2(v.z), v.y.clamp(-1.0, 1.0).asin())
+}
+
+/// Cap lattice size used to share grasps among bins by their overlap with a cone.
+const OVERLAP_LATTICE: usize = 4096;
+
+impl ApproachBins {
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let ok = |n: usize| (1..=MAX_BINS_PER_AXIS).contains(&n);
+        if !(ok(self.yaw) && ok(self.pitch)) {
+            return Err(ModelError::BadConfig(format!(
+                "approach bins must be 1..={MAX_BINS_PER_AXIS} per axis, got yaw {} x pitch {}",
+                self.yaw, self.pitch
+            )));
+        }
+        Ok(())
+    }
+
+    pub fn count(&self) -> usize {
+        self.yaw * self.pitch
+    }
+
+    /// The bin of a direction (need not be unit; must be finite and non-zero).
+    pub fn bin_of(&self, direction: &Vector3<f64>) -> usize {
+        let v = direction.normalize();
+        let (yaw, pitch) = yaw_pitch(&v);
+        let tau = std::f64::consts::TAU;
+        let yi = (((yaw + std::f64::consts::PI) / tau * self.yaw as f64).floor() as isize)
+            .rem_euclid(self.yaw as isize) as usize;
+        let pi =
+            (((pitch + std::f64::consts::FRAC_PI_2) / std::f64::consts::PI * self.pitch as f64)
+                .floor()
+                .max(0.0) as usize)
+                .min(self.pitch - 1);
+        pi * self.yaw + yi
+    }
+
+    pub fn region(&self, bin: usize) -> BinRegion {
+        let (pi, yi) = (bin / self.yaw, bin % self.yaw);
+        let dy = std::f64::consts::TAU / self.yaw as f64;
+        let dp = std::f64::consts::PI / self.pitch as f64;
+        let y0 = -std::f64::consts::PI + yi as f64 * dy;
+        let p0 = -std::f64::consts::FRAC_PI_2 + pi as f64 * dp;
+        BinRegion {
+            yaw: (y0, y0 + dy),
+            pitch: (p0, p0 + dp),
+        }
+    }
+
+    /// The largest cosine between `axis` (unit) and any direction of the bin's closed
+    /// region: 1 inside, else the best point of its edges (two meridian arcs, two
+    /// parallels), each maximised in closed form.
+    pub fn max_cos_to(&self, bin: usize, axis: &Vector3<f64>) -> f64 {
+        if self.bin_of(axis) == bin {
+            return 1.0;
+        }
+        let r = self.region(bin);
+        let within = |x: f64, (lo, hi): (f64, f64)| {
+            [x, x - std::f64::consts::TAU, x + std::f64::consts::TAU]
+                .iter()
+                .any(|t| (lo..=hi).contains(t))
+        };
+        let mut best = f64::NEG_INFINITY;
+        // Meridians: cos(p) (a . h(y)) + sin(p) a_y = R cos(p - phi).
+        for y in [r.yaw.0, r.yaw.1] {
+            let h = axis.x * y.sin() + axis.z * y.cos();
+            let phi = axis.y.atan2(h);
+            let f = |p: f64| p.cos() * h + p.sin() * axis.y;
+            best = best.max(f(r.pitch.0)).max(f(r.pitch.1));
+            if within(phi, r.pitch) {
+                best = best.max(h.hypot(axis.y));
+            }
+        }
+        // Parallels: cos(p) rho cos(y - theta) + sin(p) a_y.
+        let rho = axis.x.hypot(axis.z);
+        let theta = axis.x.atan2(axis.z);
+        for p in [r.pitch.0, r.pitch.1] {
+            let f = |y: f64| p.cos() * (axis.x * y.sin() + axis.z * y.cos()) + p.sin() * axis.y;
+            best = best.max(f(r.yaw.0)).max(f(r.yaw.1));
+            if within(theta, r.yaw) {
+                best = best.max(p.cos() * rho + p.sin() * axis.y);
+            }
+        }
+        best.min(1.0)
+    }
+
+    /// Bins whose region intersects the cone, ascending.
+    pub fn overlapping(&self, cone: &Cone) -> Vec<usize> {
+        let axis = cone.axis().into_inner();
+        // A hair of slack: a cone touching an edge exactly picks that bin.
+        let cos_a = cone.half_angle().cos() - 1e-12;
+        (0..self.count())
+            .filter(|&b| self.max_cos_to(b, &axis) >= cos_a)
+            .collect()
+    }
+
+    /// Share `n` grasps among the bins overlapping `cone`, in proportion to how much of
+    /// the cone's cap each covers (measured on a fixed equal-area lattice of the cap;
+    /// largest remainders). Returns (bin, count) for every overlapping bin, in bin
+    /// order; a bin that only grazes the cone may get 0.
+    pub fn split(&self, cone: &Cone, n: usize) -> Vec<(usize, usize)> {
+        let bins = self.overlapping(cone);
+        let mut hits = vec![0usize; self.count()];
+        let axis = cone.axis();
+        let (e1, e2) = orthonormal_pair(&axis);
+        let cos_a = cone.half_angle().cos();
+        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        for i in 0..OVERLAP_LATTICE {
+            // Equal-area spiral on the cap: cos(theta) uniform in [cos a, 1].
+            let c = 1.0 - (i as f64 + 0.5) / OVERLAP_LATTICE as f64 * (1.0 - cos_a);
+            let s = (1.0 - c * c).max(0.0).sqrt();
+            let phi = i as f64 * golden;
+            let v = axis.into_inner() * c + (e1 * phi.cos() + e2 * phi.sin()) * s;
+            hits[self.bin_of(&v)] += 1;
+        }
+        let total: usize = bins.iter().map(|&b| hits[b]).sum();
+        let mut out: Vec<(usize, usize, f64)> = bins
+            .iter()
+            .map(|&b| {
+                let exact = n as f64 * hits[b] as f64 / total.max(1) as f64;
+                (b, exact.floor() as usize, exact - exact.floor())
+            })
+            .collect();
+        // Floors leave fewer than one grasp per bin to hand out.
+        let left = n.saturating_sub(out.iter().map(|o| o.1).sum::<usize>());
+        let mut order: Vec<usize> = (0..out.len()).collect();
+        order.sort_by(|&i, &j| out[j].2.total_cmp(&out[i].2).then(i.cmp(&j)));
+        for &i in order.iter().take(left) {
+            out[i].1 += 1;
+        }
+        out.into_iter().map(|(b, k, _)| (b, k)).collect()
+    }
+
+    /// The one-hot row of a bin.
+    pub fn one_hot(&self, bin: usize) -> Vec<f32> {
+        let mut row = vec![0.0; self.count()];
+        row[bin] = 1.0;
+        row
+    }
+}
+
+/// The condition columns of one example: `[alpha]` (radians) for CAPGrasp, nothing
+/// unconditioned, the one-hot bin of `approach` (cloud frame) for GoNet.
+pub fn condition_row(condition: &Conditioning, alpha: f64, approach: &Vector3<f64>) -> Vec<f32> {
+    match condition {
+        Conditioning::Alpha => vec![alpha as f32],
+        Conditioning::Unconditioned => Vec::new(),
+        Conditioning::Bins(bins) => bins.one_hot(bins.bin_of(approach)),
     }
 }
 

@@ -3,6 +3,11 @@
 //! centre the cloud -> resample (FPS) -> rotate into the approach space of the cone
 //! (Eq. 2-3) -> decode n latent draws in one batched forward -> score with the
 //! discriminator -> optional refinement -> rotate back and un-centre.
+//!
+//! The baselines' CVAEs (see [`crate::nets::cvae::Conditioning`]) decode in the centred
+//! cloud frame instead ([`Sampler::sample_unconditioned`], [`Sampler::sample_in_bins`]);
+//! [`Sampler::score_in_cone`] then scores and refines their grasps with the same
+//! discriminator, in the same frame, as CAPGrasp's own.
 
 use std::path::Path;
 use std::time::Instant;
@@ -16,6 +21,7 @@ use serde::{Deserialize, Serialize};
 use crate::conditioning::{PreparedCloud, grasps_from_tensors};
 use crate::error::ModelError;
 use crate::geometry::{ApproachSpace, Cone, Grasp};
+use crate::nets::cvae::Conditioning;
 use crate::nets::{BatchGrouping, Cvae, Discriminator, GroupingSample};
 use crate::refine::{GraspScorer, RefineConfig, gradient_ascent, metropolis_hastings};
 use crate::task::Task;
@@ -133,6 +139,7 @@ impl Sampler {
                 "the number of grasps must be in 1..={MAX_GRASPS}, got {n}"
             )));
         }
+        self.require(Conditioning::Alpha)?;
         task.checkpoint(0.0, "preparing the cloud")?;
         let space = ApproachSpace::for_cone(cone);
         let gen_cloud = PreparedCloud::new(&self.cvae.config().backbone, cloud)?;
@@ -143,7 +150,35 @@ impl Sampler {
             PreparedCloud::new(disc_cfg, cloud)?
         };
         let approach = self.generate(&gen_cloud, &space, cone.half_angle(), n, seed, task)?;
+        self.score_and_refine(
+            &disc_cloud,
+            &space,
+            cone,
+            approach,
+            refine,
+            seed,
+            start,
+            task,
+        )
+    }
 
+    /// Score (and refine, with `refine`) grasps that are in the centred approach space of
+    /// `cone`, then move them back to the input frame: the second half of every entry
+    /// point, so all methods share the same discriminator and refinement.
+    #[allow(clippy::too_many_arguments)]
+    fn score_and_refine(
+        &self,
+        disc_cloud: &PreparedCloud,
+        space: &ApproachSpace,
+        cone: &Cone,
+        approach: Vec<Grasp>,
+        refine: RefineMode,
+        seed: u64,
+        start: Instant,
+        task: &dyn Task,
+    ) -> Result<SampleOutput, ModelError> {
+        let n = approach.len();
+        let space = *space;
         task.checkpoint(0.5, "scoring")?;
         let disc_points = disc_cloud.in_approach_space(&space);
         let scorer = GraspScorer {
@@ -204,7 +239,7 @@ impl Sampler {
         })
     }
 
-    /// Decode `n` grasps in the (centred) approach space.
+    /// Decode `n` grasps in the (centred) approach space (CAPGrasp weights only).
     pub fn generate(
         &self,
         cloud: &PreparedCloud,
@@ -214,10 +249,140 @@ impl Sampler {
         seed: u64,
         task: &dyn Task,
     ) -> Result<Vec<Grasp>, ModelError> {
+        self.require(Conditioning::Alpha)?;
         let points = cloud.in_approach_space(space);
+        let alpha = alpha.min(self.alpha_max);
+        let rows = vec![vec![alpha as f32]; n];
+        self.decode_rows(cloud, &points, &rows, seed, task)
+    }
+
+    /// The CVAE's conditioning (from the weights' config).
+    pub fn conditioning(&self) -> Conditioning {
+        self.cvae.config().condition
+    }
+
+    /// Load a sampler whose CVAE is in `sampler_dir` and whose discriminator is in
+    /// `discriminator_dir` (the baselines reuse CAPGrasp's discriminator).
+    pub fn load_split(sampler_dir: &Path, discriminator_dir: &Path) -> Result<Self, ModelError> {
+        let device = Device::Cpu;
+        let cvae = weights::load_cvae(sampler_dir, &device)?;
+        let disc = weights::load_discriminator(discriminator_dir, &device)?;
+        Ok(Self::new(cvae, disc, device))
+    }
+
+    fn require(&self, want: Conditioning) -> Result<(), ModelError> {
+        let have = self.conditioning();
+        let same = std::mem::discriminant(&have) == std::mem::discriminant(&want);
+        if !same {
+            return Err(ModelError::BadInput(format!(
+                "these sampler weights are conditioned on {}, not {}",
+                have.describe(),
+                want.describe()
+            )));
+        }
+        Ok(())
+    }
+
+    /// Unconditioned CVAE (6-DoF GraspNet style): `n` grasps in the frame of `cloud`,
+    /// deterministic for a seed. Unscored; see [`Sampler::score_in_cone`].
+    pub fn sample_unconditioned(
+        &self,
+        cloud: &[Point3<f32>],
+        n: usize,
+        seed: u64,
+        task: &dyn Task,
+    ) -> Result<Vec<Grasp>, ModelError> {
+        self.require(Conditioning::Unconditioned)?;
+        check_count(n)?;
+        task.checkpoint(0.0, "preparing the cloud")?;
+        let prepared = PreparedCloud::new(&self.cvae.config().backbone, cloud)?;
+        let rows = vec![Vec::new(); n];
+        let grasps = self.decode_rows(&prepared, &prepared.points, &rows, seed, task)?;
+        Ok(grasps.iter().map(|g| prepared.uncentre_grasp(g)).collect())
+    }
+
+    /// Binned CVAE (GoNet style): `count` grasps conditioned on each `(bin, count)`, in
+    /// the frame of `cloud` (the frame the bins are defined in), in the order given.
+    pub fn sample_in_bins(
+        &self,
+        cloud: &[Point3<f32>],
+        bins: &[(usize, usize)],
+        seed: u64,
+        task: &dyn Task,
+    ) -> Result<Vec<Grasp>, ModelError> {
+        let Conditioning::Bins(layout) = self.conditioning() else {
+            return Err(ModelError::BadInput(format!(
+                "these sampler weights are conditioned on {}, not on approach bins",
+                self.conditioning().describe()
+            )));
+        };
+        if let Some((b, _)) = bins.iter().find(|(b, _)| *b >= layout.count()) {
+            return Err(ModelError::BadInput(format!(
+                "bin {b} does not exist: the weights have {} bins",
+                layout.count()
+            )));
+        }
+        let n: usize = bins.iter().map(|(_, k)| k).sum();
+        check_count(n)?;
+        task.checkpoint(0.0, "preparing the cloud")?;
+        let prepared = PreparedCloud::new(&self.cvae.config().backbone, cloud)?;
+        let rows: Vec<Vec<f32>> = bins
+            .iter()
+            .flat_map(|&(b, k)| std::iter::repeat_n(layout.one_hot(b), k))
+            .collect();
+        let grasps = self.decode_rows(&prepared, &prepared.points, &rows, seed, task)?;
+        Ok(grasps.iter().map(|g| prepared.uncentre_grasp(g)).collect())
+    }
+
+    /// Score grasps given in the frame of `cloud` with the discriminator, exactly as
+    /// [`Sampler::sample`] scores its own (in the approach space of `cone`), with
+    /// optional refinement (`Unconstrained` lets grasps leave the cone). Sorted best
+    /// first; `kept_ratio` is the in-cone fraction after refinement.
+    pub fn score_in_cone(
+        &self,
+        cloud: &[Point3<f32>],
+        cone: &Cone,
+        grasps: &[Grasp],
+        refine: RefineMode,
+        seed: u64,
+        task: &dyn Task,
+    ) -> Result<SampleOutput, ModelError> {
+        let start = Instant::now();
+        check_count(grasps.len())?;
+        if let Some(i) = grasps.iter().position(|g| !g.is_finite()) {
+            return Err(ModelError::BadInput(format!("grasp {i} is not finite")));
+        }
+        let space = ApproachSpace::for_cone(cone);
+        let disc_cloud = PreparedCloud::new(&self.discriminator.config().backbone, cloud)?;
+        let approach: Vec<Grasp> = grasps
+            .iter()
+            .map(|g| disc_cloud.grasp_to_approach(&space, g))
+            .collect();
+        self.score_and_refine(
+            &disc_cloud,
+            &space,
+            cone,
+            approach,
+            refine,
+            seed,
+            start,
+            task,
+        )
+    }
+
+    /// Decode one grasp per condition row on the centred `points` (grouped as `cloud`),
+    /// in chunks; z ~ N(0, I) drawn from one seeded stream.
+    fn decode_rows(
+        &self,
+        cloud: &PreparedCloud,
+        points: &[Point3<f32>],
+        rows: &[Vec<f32>],
+        seed: u64,
+        task: &dyn Task,
+    ) -> Result<Vec<Grasp>, ModelError> {
+        let n = rows.len();
         let latent = self.cvae.config().latent;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let alpha = alpha.min(self.alpha_max) as f32;
         let mut out = Vec::with_capacity(n);
         let mut done = 0;
         while done < n {
@@ -226,26 +391,37 @@ impl Sampler {
             let samples: Vec<GroupingSample<'_>> = (0..m)
                 .map(|_| GroupingSample {
                     grouping: &cloud.grouping,
-                    cloud: &points,
+                    cloud: points,
                     prefix: &[],
                 })
                 .collect();
             let g = BatchGrouping::new(&self.cvae.config().backbone, &samples, &self.device)?;
             let np = points.len();
-            let clouds = BatchGrouping::clouds_tensor(&[&points], &self.device)?
+            let clouds = BatchGrouping::clouds_tensor(&[points], &self.device)?
                 .broadcast_as((m, np, 3))?
                 .contiguous()?;
             let z: Vec<f32> = (0..m * latent)
                 .map(|_| StandardNormal.sample(&mut rng))
                 .collect();
             let z = Tensor::from_vec(z, (m, latent), &self.device)?;
-            let a = Tensor::full(alpha, (m, 1), &self.device)?;
-            let d = self.cvae.decode(&g, &g.positions(None, &clouds)?, &z, &a)?;
+            let c = self
+                .cvae
+                .condition_tensor(&rows[done..done + m], &self.device)?;
+            let d = self.cvae.decode(&g, &g.positions(None, &clouds)?, &z, &c)?;
             out.extend(grasps_from_tensors(&d.quaternion, &d.translation)?);
             done += m;
         }
         Ok(out)
     }
+}
+
+fn check_count(n: usize) -> Result<(), ModelError> {
+    if n == 0 || n > MAX_GRASPS {
+        return Err(ModelError::BadInput(format!(
+            "the number of grasps must be in 1..={MAX_GRASPS}, got {n}"
+        )));
+    }
+    Ok(())
 }
 
 /// Maps a sub-computation's progress into a slice of the parent's.

@@ -188,6 +188,28 @@ pub(crate) fn condition<R: Rng>(
     }
 }
 
+/// Label a grasp of object `slot` for the unconditioned (6-DoF GraspNet) and binned
+/// (GoNet) CVAEs: random view, centred cloud and grasp in that view's camera frame, no
+/// cone and no rotation. `alpha` is 0 (unused by those conditionings).
+pub(crate) fn in_cloud_frame<R: Rng>(
+    set: &TrainingSet,
+    object: usize,
+    slot: usize,
+    views: &[Vec<PreparedCloud>],
+    grasp: &Grasp,
+    rng: &mut R,
+) -> Conditioned {
+    let vi = rng.random_range(0..views[slot].len());
+    let view = &views[slot][vi];
+    let g_cam = grasp_in_camera(&set.objects[object].views[vi].camera_from_object, grasp);
+    Conditioned {
+        view: (slot, vi),
+        cloud: view.points.clone(),
+        grasp: view.centre_grasp(&g_cam),
+        alpha: 0.0,
+    }
+}
+
 /// Random perturbation of a grasp: translation U(-t, t) per axis, rotation with a
 /// uniform axis and angle U(0, r) about the grasp centre.
 pub(crate) fn perturb<R: Rng>(g: &Grasp, t: f64, r: f64, rng: &mut R) -> Grasp {

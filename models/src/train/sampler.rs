@@ -1,4 +1,7 @@
-//! Training the CAPGrasp CVAE with on-the-fly cone labels (Algorithm 1).
+//! Training the CVAE with labels made on the fly for its conditioning: CAPGrasp's cone
+//! labels (Algorithm 1, `Alpha`), or, for the baselines, the raw grasp in the centred
+//! camera frame (`none`, 6-DoF GraspNet) and the one-hot bin of its approach there
+//! (`bins`, GoNet). One loop for all three; only the labelling differs.
 
 use std::path::Path;
 
@@ -10,13 +13,14 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use super::common::{
-    Checkpoint, Clock, Conditioned, EpochRecord, TrainConfig, TrainReport, condition, cpu, names,
-    optimizer, prepare_views, set_lr,
+    Checkpoint, Clock, Conditioned, EpochRecord, TrainConfig, TrainReport, condition, cpu,
+    in_cloud_frame, names, optimizer, prepare_views, set_lr,
 };
-use crate::conditioning::{PreparedCloud, control_point_targets, grasp_features};
+use crate::conditioning::{PreparedCloud, condition_row, control_point_targets, grasp_features};
 use crate::error::ModelError;
 use crate::geometry::PANDA_CONTROL_POINTS;
 use crate::loss::{control_point_l1, control_points_tensor, kl_divergence};
+use crate::nets::cvae::Conditioning;
 use crate::nets::{BatchGrouping, Cvae, CvaeConfig, GroupingSample};
 use crate::task::Task;
 use crate::training_set::TrainingSet;
@@ -73,19 +77,19 @@ fn batch_loss<R: Rng>(
         .flat_map(|c| grasp_features(&c.grasp, scale))
         .collect();
     let gf = Tensor::from_vec(gf, (m, 7), &dev)?;
-    let alpha = Tensor::from_vec(
-        items.iter().map(|c| c.alpha as f32).collect::<Vec<_>>(),
-        (m, 1),
-        &dev,
-    )?;
-    let (mu, logvar) = net.encode(&g, &pos, &gf, &alpha)?;
+    let rows: Vec<Vec<f32>> = items
+        .iter()
+        .map(|c| condition_row(&net.config().condition, c.alpha, &c.grasp.approach()))
+        .collect();
+    let cond = net.condition_tensor(&rows, &dev)?;
+    let (mu, logvar) = net.encode(&g, &pos, &gf, &cond)?;
     // Reparameterisation: z = mu + sigma * eps.
     let eps: Vec<f32> = (0..m * net.config().latent)
         .map(|_| rng.sample(StandardNormal))
         .collect();
     let eps = Tensor::from_vec(eps, mu.shape(), &dev)?;
     let z = (&mu + (logvar.affine(0.5, 0.0)?.exp()? * eps)?)?;
-    let d = net.decode(&g, &pos, &z, &alpha)?;
+    let d = net.decode(&g, &pos, &z, &cond)?;
     let pred = control_points_tensor(&d.quaternion, &d.translation, &PANDA_CONTROL_POINTS)?;
     let grasps: Vec<_> = items.iter().map(|c| c.grasp).collect();
     let (a, b) = control_point_targets(&grasps);
@@ -98,6 +102,28 @@ fn batch_loss<R: Rng>(
         reconstruction: rec.to_scalar::<f32>()? as f64,
         total,
     })
+}
+
+/// One training example for `mode` (the same RNG draws as before the baselines
+/// existed when `Alpha`).
+#[allow(clippy::too_many_arguments)]
+fn label<R: Rng>(
+    mode: &Conditioning,
+    set: &TrainingSet,
+    object: usize,
+    slot: usize,
+    views: &[Vec<PreparedCloud>],
+    grasp_index: usize,
+    alpha_max: f64,
+    rng: &mut R,
+) -> Conditioned {
+    let grasp = &set.objects[object].grasps[grasp_index];
+    match mode {
+        Conditioning::Alpha => condition(set, object, slot, views, grasp, alpha_max, rng),
+        Conditioning::Unconditioned | Conditioning::Bins(_) => {
+            in_cloud_frame(set, object, slot, views, grasp, rng)
+        }
+    }
 }
 
 /// (object, grasp index) of every positive of the given objects.
@@ -167,12 +193,13 @@ pub fn train_sampler(
     let val_items: Vec<Conditioned> = (0..tc.validation_samples.min(val_pos.len().max(1) * 4))
         .filter_map(|_| {
             let &(slot, o, gi) = val_pos.get(vrng.random_range(0..val_pos.len().max(1)))?;
-            Some(condition(
+            Some(label(
+                &config.model.condition,
                 set,
                 o,
                 slot,
                 &val_views,
-                &set.objects[o].grasps[gi],
+                gi,
                 alpha_max,
                 &mut vrng,
             ))
@@ -195,12 +222,13 @@ pub fn train_sampler(
                 .iter()
                 .map(|&k| {
                     let (slot, o, gi) = train_pos[k];
-                    condition(
+                    label(
+                        &config.model.condition,
                         set,
                         o,
                         slot,
                         &train_views,
-                        &set.objects[o].grasps[gi],
+                        gi,
                         alpha_max,
                         &mut rng,
                     )

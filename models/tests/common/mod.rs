@@ -35,6 +35,7 @@ pub fn tiny_cvae() -> CvaeConfig {
     CvaeConfig {
         backbone: tiny_backbone(),
         latent: 4,
+        condition: Default::default(),
     }
 }
 
