@@ -37,7 +37,7 @@ pub struct MethodAlphaMetric {
 }
 
 /// One object, method, half-angle and sector of a run.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, FromRow, utoipa::ToSchema)]
 pub struct SectorResult {
     pub object: String,
     pub method: String,
@@ -71,7 +71,7 @@ pub struct NewBenchmarkRun {
     pub results: Vec<SectorResult>,
 }
 
-#[derive(Debug, Clone, Serialize, FromRow)]
+#[derive(Debug, Clone, Serialize, FromRow, utoipa::ToSchema)]
 pub struct BenchmarkRun {
     pub id: i64,
     pub project_id: i64,
@@ -79,6 +79,7 @@ pub struct BenchmarkRun {
     pub name: String,
     pub job_id: Option<String>,
     #[sqlx(json)]
+    #[schema(value_type = Object)]
     pub config: serde_json::Value,
     pub duration_s: Option<f64>,
     pub partial: bool,
@@ -97,7 +98,7 @@ const RUN_SELECT: &str = "SELECT r.id, r.project_id, p.name AS project, r.name, 
     JOIN projects p ON p.id = r.project_id
     LEFT JOIN users u ON u.id = r.created_by";
 
-#[derive(Debug, Clone, Serialize, FromRow)]
+#[derive(Debug, Clone, Serialize, FromRow, utoipa::ToSchema)]
 pub struct MetricRow {
     pub method: String,
     pub alpha_deg: f64,
@@ -112,7 +113,7 @@ pub struct MetricRow {
 
 /// Table II: one object and method, summed over sectors (and half-angles unless one
 /// is chosen).
-#[derive(Debug, Clone, Serialize, FromRow)]
+#[derive(Debug, Clone, Serialize, FromRow, utoipa::ToSchema)]
 pub struct ObjectBreakdown {
     pub object: String,
     pub method: String,
@@ -214,12 +215,25 @@ pub async fn register_benchmark_run(
     created_by: Option<i64>,
 ) -> Result<i64, StoreError> {
     check_run(run)?;
+    let mut tx = crate::begin_immediate(db).await?;
+    let id = register_benchmark_run_in(&mut tx, run, created_by).await?;
+    tx.commit().await?;
+    Ok(id)
+}
+
+/// [`register_benchmark_run`] inside a transaction the caller owns (the benchmark job
+/// registers its run in the transaction that marks the job finished).
+pub async fn register_benchmark_run_in(
+    tx: &mut sqlx::SqliteConnection,
+    run: &NewBenchmarkRun,
+    created_by: Option<i64>,
+) -> Result<i64, StoreError> {
+    check_run(run)?;
     let config = if run.config.is_null() {
         serde_json::json!({})
     } else {
         run.config.clone()
     };
-    let mut tx = crate::begin_immediate(db).await?;
     let id: i64 = sqlx::query_scalar(
         "INSERT INTO benchmark_runs (project_id, name, job_id, config, duration_s, partial, created_by)
          VALUES (?, ?, ?, ?, ?, ?, ?) RETURNING id",
@@ -276,17 +290,16 @@ pub async fn register_benchmark_run(
         })?;
     }
     crate::activity::record(
-        &mut tx,
+        &mut *tx,
         Some(run.project_id),
         created_by,
         "benchmark_run.created",
         "benchmark_run",
         Some(id),
         serde_json::json!({"name": run.name.trim(), "metrics": run.metrics.len(),
-                           "results": run.results.len()}),
+                           "results": run.results.len(), "job_id": run.job_id}),
     )
     .await?;
-    tx.commit().await?;
     Ok(id)
 }
 
@@ -373,6 +386,28 @@ pub async fn object_breakdown(
     .bind(alpha_deg)
     .fetch_all(db)
     .await?)
+}
+
+/// Every per-sector row of a run, ordered by object, method, half-angle and sector
+/// (the whole-benchmark CSV export).
+pub async fn benchmark_results(db: &Db, run_id: i64) -> Result<Vec<SectorResult>, StoreError> {
+    Ok(sqlx::query_as::<_, SectorResult>(
+        "SELECT object, method, alpha_deg, sector, grasps, kept, successes, auc, sampling_time_s
+         FROM benchmark_results WHERE run_id = ?
+         ORDER BY object, method, alpha_deg, sector",
+    )
+    .bind(run_id)
+    .fetch_all(db)
+    .await?)
+}
+
+/// The runs a job registered (normally one), newest first.
+pub async fn benchmark_runs_of_job(db: &Db, job_id: &str) -> Result<Vec<BenchmarkRun>, StoreError> {
+    let sql = format!("{RUN_SELECT} WHERE r.job_id = ? ORDER BY r.id DESC");
+    Ok(sqlx::query_as::<_, BenchmarkRun>(sqlx::AssertSqlSafe(sql))
+        .bind(job_id)
+        .fetch_all(db)
+        .await?)
 }
 
 /// The object names of a run (for the filter's choices).

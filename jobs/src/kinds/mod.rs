@@ -1,11 +1,13 @@
 //! The job kinds capgrasp runs. [`standard_registry`] holds the kinds that need nothing
 //! but the database; [`product_registry`] adds those that read objects' files.
 
+mod benchmark;
 mod evaluate;
 mod inputs;
 mod sample;
 mod testing;
 
+pub use benchmark::{Benchmark, BenchmarkPayload};
 pub use evaluate::{Evaluate, EvaluatePayload};
 pub use sample::{ConeSpec, Sample, SamplePayload};
 pub use testing::{Noop, NoopPayload, Sleep, SleepPayload};
@@ -37,6 +39,7 @@ pub fn product_registry(blobs: BlobStore) -> Registry {
 pub fn product_registry_with(blobs: BlobStore, weights_dir: Option<&Path>) -> Registry {
     let methods = Arc::new(Methods::standard(weights_dir));
     standard_registry()
+        .with(Benchmark::for_blobs(&blobs, methods.clone()))
         .with(Evaluate::new(blobs.clone()))
         .with(Sample::new(blobs, methods))
 }
