@@ -143,27 +143,67 @@ impl ApproachBins {
     /// The bin of a direction (need not be unit; must be finite and non-zero).
     pub fn bin_of(&self, direction: &Vector3<f64>) -> usize {
         let v = direction.normalize();
-        let (yaw, pitch) = yaw_pitch(&v);
-        let tau = std::f64::consts::TAU;
-        let yi = (((yaw + std::f64::consts::PI) / tau * self.yaw as f64).floor() as isize)
-            .rem_euclid(self.yaw as isize) as usize;
-        let pi =
-            (((pitch + std::f64::consts::FRAC_PI_2) / std::f64::consts::PI * self.pitch as f64)
-                .floor()
-                .max(0.0) as usize)
-                .min(self.pitch - 1);
+        let (mut yaw, pitch) = yaw_pitch(&v);
+        if yaw >= std::f64::consts::PI {
+            yaw -= std::f64::consts::TAU; // pi is the seam, the start of bin 0
+        }
+        let guess = |x: f64, lo: f64, width: f64, n: usize| {
+            (((x - lo) / width).floor().max(0.0) as usize).min(n - 1)
+        };
+        let (dy, dp) = self.widths();
+        let mut yi = guess(yaw, -std::f64::consts::PI, dy, self.yaw);
+        let mut pi = guess(pitch, -std::f64::consts::FRAC_PI_2, dp, self.pitch);
+        // The region bounds are the truth: correct a rounding of the division at an edge.
+        let (y0, y1) = self.yaw_range(yi);
+        if yaw < y0 && yi > 0 {
+            yi -= 1;
+        } else if yaw >= y1 && yi + 1 < self.yaw {
+            yi += 1;
+        }
+        let (p0, p1) = self.pitch_range(pi);
+        if pitch < p0 && pi > 0 {
+            pi -= 1;
+        } else if pitch >= p1 && pi + 1 < self.pitch {
+            pi += 1;
+        }
         pi * self.yaw + yi
     }
 
+    fn widths(&self) -> (f64, f64) {
+        (
+            std::f64::consts::TAU / self.yaw as f64,
+            std::f64::consts::PI / self.pitch as f64,
+        )
+    }
+
+    /// Azimuth bounds of yaw column `i`; the last ends exactly at pi.
+    fn yaw_range(&self, i: usize) -> (f64, f64) {
+        let d = self.widths().0;
+        let lo = -std::f64::consts::PI + i as f64 * d;
+        let hi = if i + 1 == self.yaw {
+            std::f64::consts::PI
+        } else {
+            -std::f64::consts::PI + (i + 1) as f64 * d
+        };
+        (lo, hi)
+    }
+
+    /// Elevation bounds of pitch row `i`; the last ends exactly at pi/2.
+    fn pitch_range(&self, i: usize) -> (f64, f64) {
+        let d = self.widths().1;
+        let lo = -std::f64::consts::FRAC_PI_2 + i as f64 * d;
+        let hi = if i + 1 == self.pitch {
+            std::f64::consts::FRAC_PI_2
+        } else {
+            -std::f64::consts::FRAC_PI_2 + (i + 1) as f64 * d
+        };
+        (lo, hi)
+    }
+
     pub fn region(&self, bin: usize) -> BinRegion {
-        let (pi, yi) = (bin / self.yaw, bin % self.yaw);
-        let dy = std::f64::consts::TAU / self.yaw as f64;
-        let dp = std::f64::consts::PI / self.pitch as f64;
-        let y0 = -std::f64::consts::PI + yi as f64 * dy;
-        let p0 = -std::f64::consts::FRAC_PI_2 + pi as f64 * dp;
         BinRegion {
-            yaw: (y0, y0 + dy),
-            pitch: (p0, p0 + dp),
+            yaw: self.yaw_range(bin % self.yaw),
+            pitch: self.pitch_range(bin / self.yaw),
         }
     }
 

@@ -284,3 +284,84 @@ pub fn train_sampler(
         validation_objects: names(set, &val_idx),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::conditioning::ApproachBins;
+    use crate::geometry::Grasp;
+    use crate::nets::PointNet2Config;
+    use crate::task::Silent;
+    use crate::training_set::{TrainingObject, View};
+    use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+    use rand::SeedableRng;
+
+    /// One object seen by a camera that is rotated and moved, with one grasp.
+    fn set() -> TrainingSet {
+        let cloud: Vec<Point3<f32>> = (0..200)
+            .map(|i| {
+                let t = i as f32 * 0.1;
+                Point3::new(
+                    0.3 + 0.03 * t.sin(),
+                    -0.1 + 0.02 * t.cos(),
+                    0.8 + 0.001 * i as f32,
+                )
+            })
+            .collect();
+        let camera_from_object =
+            Isometry3::new(Vector3::new(0.3, -0.1, 0.8), Vector3::new(0.4, -1.1, 0.2));
+        let grasp = Grasp::new(
+            UnitQuaternion::from_euler_angles(0.3, 1.0, -0.4),
+            Vector3::new(0.01, 0.02, 0.1),
+        );
+        TrainingSet {
+            objects: vec![TrainingObject {
+                name: "o".into(),
+                views: vec![View {
+                    cloud,
+                    camera_from_object,
+                }],
+                grasps: vec![grasp],
+                success: vec![true],
+                hard_negatives: Vec::new(),
+            }],
+            recipe: serde_json::Value::Null,
+        }
+    }
+
+    #[test]
+    fn each_mode_labels_the_grasp_in_its_frame() {
+        let set = set();
+        let backbone = PointNet2Config::small();
+        let views = prepare_views(&set, &[0], &backbone, &Silent).unwrap();
+        let view = &views[0][0];
+        let g_cam =
+            set.objects[0].grasps[0].transformed_by(&set.objects[0].views[0].camera_from_object);
+        let bins = ApproachBins { yaw: 8, pitch: 4 };
+        for mode in [Conditioning::Unconditioned, Conditioning::Bins(bins)] {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+            let c = label(&mode, &set, 0, 0, &views, 0, 1.0, &mut rng);
+            // No rotation, only the centroid removed; the cloud is the centred view.
+            assert!((c.grasp.position - (g_cam.position - view.centroid)).norm() < 1e-12);
+            assert!(c.grasp.rotation.angle_to(&g_cam.rotation) < 1e-12);
+            assert_eq!(c.cloud, view.points);
+            let row = condition_row(&mode, c.alpha, &c.grasp.approach());
+            match mode {
+                Conditioning::Bins(b) => {
+                    assert_eq!(row, b.one_hot(b.bin_of(&g_cam.approach())));
+                }
+                _ => assert!(row.is_empty()),
+            }
+        }
+        // Alpha: Algorithm 1's cone label, the grasp inside the cone around -y.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let c = label(&Conditioning::Alpha, &set, 0, 0, &views, 0, 1.0, &mut rng);
+        assert!(c.alpha > 0.0 && c.alpha <= 1.0);
+        let cos = c.grasp.approach().dot(&-Vector3::y());
+        assert!(cos >= c.alpha.cos() - 1e-9);
+        assert_eq!(
+            condition_row(&Conditioning::Alpha, c.alpha, &c.grasp.approach()),
+            vec![c.alpha as f32]
+        );
+    }
+}
