@@ -6,7 +6,7 @@ use axum::response::Html;
 use utoipa::OpenApi;
 
 use crate::routes::{
-    accounts, annotations, constraints, grasp_sets, health, jobs, objects, reviews,
+    accounts, annotations, benchmarks, constraints, grasp_sets, health, jobs, objects, reviews,
 };
 
 #[derive(OpenApi)]
@@ -35,12 +35,13 @@ use crate::routes::{
         annotations::get_one, annotations::update, annotations::delete,
         reviews::create, reviews::list, reviews::get_one, reviews::update,
         jobs::enqueue, jobs::get_one, jobs::cancel, jobs::list, jobs::events,
+        benchmarks::list, benchmarks::get_one, benchmarks::export_csv,
     ),
     components(schemas(crate::error::Problem)),
     tags(
         (name = "system"), (name = "accounts"), (name = "projects"), (name = "objects"),
         (name = "constraints"), (name = "grasp-sets"), (name = "annotations"),
-        (name = "reviews"), (name = "jobs"),
+        (name = "reviews"), (name = "jobs"), (name = "benchmarks"),
     )
 )]
 pub struct ApiDoc;

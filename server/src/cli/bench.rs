@@ -1,9 +1,10 @@
 //! `capgrasp bench`: the paper's simulation benchmark (section VI-A) on a dataset's
-//! held-out objects. Parsing and formatting only; the work is
-//! `capgrasp_methods::benchmark::run`.
+//! held-out objects, and `capgrasp bench import` to register a results folder into a
+//! server database for the dashboards. Parsing and formatting only; the work is
+//! `capgrasp_methods::benchmark::run` and `capgrasp_store::dashboards`.
 
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use super::progress::ProgressTask;
 use capgrasp_methods::Registry;
@@ -11,14 +12,31 @@ use capgrasp_methods::benchmark::{
     self, BenchConfig, BenchError, CloudSource, DEFAULT_GRASPS_PER_SECTOR, ResultsDir, RunReport,
 };
 use capgrasp_methods::sectors::SECTOR_COUNT;
+use capgrasp_store::{Scope, StoreError, dashboards, projects, users};
 
 use super::{CliError, Report};
 
 #[derive(clap::Args, Debug)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 pub struct Args {
+    #[command(subcommand)]
+    pub action: Option<Action>,
+    #[command(flatten)]
+    pub run: RunArgs,
+}
+
+#[derive(clap::Subcommand, Debug)]
+pub enum Action {
+    /// Register an existing results folder (summary.json + objects/*.jsonl) into a
+    /// server database, so the dashboards and the API show it.
+    Import(ImportArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
     /// Dataset folder (with manifest.json); its held-out objects are benchmarked.
-    #[arg(long)]
-    pub dataset: PathBuf,
+    #[arg(long, required = true)]
+    pub dataset: Option<PathBuf>,
     /// Use only the first N held-out objects.
     #[arg(long)]
     pub objects: Option<usize>,
@@ -50,6 +68,27 @@ pub struct Args {
     pub weights: Option<PathBuf>,
 }
 
+#[derive(clap::Args, Debug)]
+pub struct ImportArgs {
+    /// The results folder `capgrasp bench` (or a benchmark job) wrote.
+    pub results_dir: PathBuf,
+    /// The run's name on the dashboards [default: the folder's name].
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Project id or name [default: the only project, when there is one].
+    #[arg(long)]
+    pub project: Option<String>,
+    /// Who registers it (a username; default: nobody).
+    #[arg(long)]
+    pub user: Option<String>,
+    /// The server's data folder holding the database.
+    #[arg(long, default_value = "./data", env = "CAPGRASP_DATA_DIR")]
+    pub data_dir: PathBuf,
+    /// Database URL (default: sqlite://<data-dir>/capgrasp.db).
+    #[arg(long = "database", env = "CAPGRASP_DATABASE_URL")]
+    pub database: Option<String>,
+}
+
 fn to_cli(e: BenchError) -> CliError {
     if e.is_bad_input() {
         CliError::bad_input(e)
@@ -59,6 +98,17 @@ fn to_cli(e: BenchError) -> CliError {
 }
 
 pub fn run(args: Args) -> Result<Report, CliError> {
+    match args.action {
+        Some(Action::Import(import_args)) => import(import_args),
+        None => run_benchmark(args.run),
+    }
+}
+
+fn run_benchmark(args: RunArgs) -> Result<Report, CliError> {
+    let dataset = args
+        .dataset
+        .clone()
+        .ok_or_else(|| CliError::bad_input("--dataset is required"))?;
     let registry = Registry::standard(args.weights.as_deref());
     let methods = if args.methods.is_empty() {
         registry.names().iter().map(|m| m.to_string()).collect()
@@ -82,8 +132,7 @@ pub fn run(args: Args) -> Result<Report, CliError> {
         return Err(CliError::bad_input("--objects must be at least 1"));
     }
     let out = args.out.clone().unwrap_or_else(|| {
-        let name = args
-            .dataset
+        let name = dataset
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| "dataset".into());
@@ -92,8 +141,7 @@ pub fn run(args: Args) -> Result<Report, CliError> {
             config.grasps_per_sector, config.seed
         ))
     });
-    let objects =
-        benchmark::load_held_out(&args.dataset, args.objects, args.cloud).map_err(to_cli)?;
+    let objects = benchmark::load_held_out(&dataset, args.objects, args.cloud).map_err(to_cli)?;
     let results = ResultsDir::open(&out, &config.fingerprint()).map_err(to_cli)?;
     let task = ProgressTask::new();
     let report = benchmark::run(&objects, &registry, &config, &results, &task).map_err(to_cli)?;
@@ -104,9 +152,9 @@ pub fn run(args: Args) -> Result<Report, CliError> {
     })
 }
 
-fn json(r: &RunReport, args: &Args, out: &std::path::Path) -> serde_json::Value {
+fn json(r: &RunReport, args: &RunArgs, out: &std::path::Path) -> serde_json::Value {
     serde_json::json!({
-        "dataset": args.dataset.display().to_string(),
+        "dataset": args.dataset.as_deref().map(|d| d.display().to_string()),
         "out": out.display().to_string(),
         "objects": r.objects,
         "grasps_per_sector": r.config.grasps_per_sector,
@@ -246,4 +294,186 @@ fn human(r: &RunReport, out: &std::path::Path) -> String {
         let _ = writeln!(s, "{line}");
     }
     s
+}
+
+fn store_error(e: StoreError) -> CliError {
+    match e {
+        StoreError::Invalid(_) | StoreError::NotFound(_) | StoreError::Io(_) => {
+            CliError::bad_input(e)
+        }
+        other => CliError::Failed(anyhow::Error::new(other)),
+    }
+}
+
+/// `capgrasp bench import`: read the folder with the same function a benchmark job
+/// uses and register it with `dashboards::register_benchmark_run` (as `POST
+/// /dash/benchmark-runs` does).
+fn import(args: ImportArgs) -> Result<Report, CliError> {
+    let dir = args.results_dir.clone();
+    if !dir.join("summary.json").is_file() {
+        return Err(CliError::bad_input(format!(
+            "{} is not a benchmark results folder (no summary.json); \
+             run `capgrasp bench --out {}` first",
+            dir.display(),
+            dir.display()
+        )));
+    }
+    let name = match args.name.as_deref().map(str::trim) {
+        Some(n) if !n.is_empty() => n.to_string(),
+        _ => dir
+            .canonicalize()
+            .ok()
+            .and_then(|d| d.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .unwrap_or_else(|| "imported benchmark".into()),
+    };
+    let url = match &args.database {
+        Some(url) => url.clone(),
+        None => {
+            let file = args.data_dir.join("capgrasp.db");
+            if !file.is_file() {
+                return Err(CliError::bad_input(format!(
+                    "no database at {}: give --data-dir or --database of a server \
+                     (it is created by the first `capgrasp serve`)",
+                    file.display()
+                )));
+            }
+            format!("sqlite://{}", file.display())
+        }
+    };
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| CliError::Failed(e.into()))?;
+    runtime.block_on(async move {
+        let db = capgrasp_store::connect(&url)
+            .await
+            .map_err(|e| CliError::Failed(anyhow::anyhow!("cannot open {url}: {e}")))?;
+        let result = register(&db, &args, &name).await;
+        db.close().await;
+        let (id, project, run) = result?;
+        Ok(import_report(id, &project, &run, &args.results_dir))
+    })
+}
+
+async fn register(
+    db: &capgrasp_store::Db,
+    args: &ImportArgs,
+    name: &str,
+) -> Result<(i64, projects::Project, dashboards::NewBenchmarkRun), CliError> {
+    let project = resolve_project(db, args.project.as_deref()).await?;
+    let user = match &args.user {
+        Some(u) => Some(
+            users::find_user(db, u)
+                .await
+                .map_err(store_error)?
+                .ok_or_else(|| CliError::bad_input(format!("no user named {u:?}")))?
+                .id,
+        ),
+        None => None,
+    };
+    let run = dashboards::run_from_results_folder(&args.results_dir, project.id, name)
+        .map_err(store_error)?;
+    let id = dashboards::register_benchmark_run(db, &run, user)
+        .await
+        .map_err(store_error)?;
+    Ok((id, project, run))
+}
+
+/// A project by id or name; without one, the only project there is.
+async fn resolve_project(
+    db: &capgrasp_store::Db,
+    reference: Option<&str>,
+) -> Result<projects::Project, CliError> {
+    let all = dashboards::visible_projects(
+        db,
+        Scope {
+            user_id: 0,
+            all_projects: true,
+        },
+    )
+    .await
+    .map_err(store_error)?;
+    let names = || {
+        all.iter()
+            .map(|(id, n)| format!("{n} ({id})"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let found = match reference.map(str::trim) {
+        Some(r) => all
+            .iter()
+            .find(|(id, n)| n == r || r.parse::<i64>().ok() == Some(*id))
+            .ok_or_else(|| {
+                CliError::bad_input(format!("no project {r:?}; projects: {}", names()))
+            })?,
+        None => match all.as_slice() {
+            [only] => only,
+            [] => return Err(CliError::bad_input("the database has no project yet")),
+            _ => {
+                return Err(CliError::bad_input(format!(
+                    "name the project with --project: {}",
+                    names()
+                )));
+            }
+        },
+    };
+    projects::get_project(db, found.0)
+        .await
+        .map_err(store_error)
+}
+
+fn import_report(
+    id: i64,
+    project: &projects::Project,
+    run: &dashboards::NewBenchmarkRun,
+    dir: &Path,
+) -> Report {
+    let methods: std::collections::BTreeSet<&str> =
+        run.metrics.iter().map(|m| m.method.as_str()).collect();
+    let objects: std::collections::BTreeSet<&str> =
+        run.results.iter().map(|r| r.object.as_str()).collect();
+    let mut human = format!(
+        "registered benchmark run {id} {:?} in project {} ({} methods, {} objects, {} metric rows, {} sector rows{})\n",
+        run.name,
+        project.name,
+        methods.len(),
+        objects.len(),
+        run.metrics.len(),
+        run.results.len(),
+        if run.partial { ", partial" } else { "" }
+    );
+    for m in &run.metrics {
+        let _ = writeln!(
+            human,
+            "  {:<18} alpha {:>5}  AUC {:.3}  kept {:.2}%  success {:.2}%  ({} grasps)",
+            m.method,
+            m.alpha_deg,
+            m.auc,
+            m.kept_ratio * 100.0,
+            m.success_rate * 100.0,
+            m.grasps
+        );
+    }
+    let _ = writeln!(
+        human,
+        "dashboard: /dash/methods?run={id}   CSV: /api/v1/benchmark-runs/{id}/export.csv"
+    );
+    Report {
+        human,
+        json: serde_json::json!({
+            "benchmark_run_id": id,
+            "name": run.name,
+            "project_id": project.id,
+            "project": project.name,
+            "results_dir": dir.display().to_string(),
+            "partial": run.partial,
+            "metrics": run.metrics.iter().map(|m| serde_json::json!({
+                "method": m.method, "alpha": m.alpha_deg, "auc": m.auc,
+                "kept_ratio": m.kept_ratio, "success_rate": m.success_rate, "grasps": m.grasps,
+            })).collect::<Vec<_>>(),
+            "results": run.results.len(),
+            "dashboard": format!("/dash/methods?run={id}"),
+            "export_csv": format!("/api/v1/benchmark-runs/{id}/export.csv"),
+        }),
+    }
 }

@@ -12,6 +12,7 @@ use capgrasp_store::{PageRequest, Role, projects};
 
 pub mod accounts;
 pub mod annotations;
+pub mod benchmarks;
 pub mod constraints;
 pub mod grasp_sets;
 pub mod health;
@@ -52,6 +53,7 @@ pub fn api_router() -> Router<AppState> {
         .merge(annotations::router())
         .merge(reviews::router())
         .merge(jobs::router())
+        .merge(benchmarks::router())
 }
 
 /// `?cursor=&limit=` of every listing.
