@@ -6,13 +6,13 @@ use capgrasp_models::Gripper;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use parry3d::math::{Pose, Vector};
 use parry3d::query::{PointQuery, Ray, RayCast};
-use parry3d::shape::{Cuboid, TriMesh};
+use parry3d::shape::{ConvexPolyhedron, Cuboid, TriMesh, Triangle};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{AnalyticConfig, ContactNormal};
+use crate::config::{AnalyticConfig, ContactNormal, GripperShape};
 use crate::convert;
 use crate::mesh::{Environment, ObjectMesh};
 
@@ -86,7 +86,9 @@ impl AnalyticResult {
 /// The open gripper's collision boxes and pad ray grids, in the gripper frame (f32).
 #[derive(Clone, Debug)]
 pub struct HandGeometry {
-    parts: [(Part, Pose, Cuboid); 3],
+    /// Each part's box (the broad phase) and, where the gripper has one, its exact
+    /// convex piece in the box's frame.
+    parts: [(Part, Pose, Cuboid, Option<ConvexPolyhedron>); 3],
     /// Ray origins on the +x pad and the -x pad.
     pads: [Vec<Vector>; 2],
     /// A 3 x 3 grid per pad for the perturbed copies behind the robust quality.
@@ -116,6 +118,31 @@ impl HandGeometry {
         let (palm_pose, palm) = cuboid(&gripper.palm);
         let (fp_pose, fp) = cuboid(&gripper.finger_box(1.0, opening));
         let (fm_pose, fm) = cuboid(&gripper.finger_box(-1.0, opening));
+        let pieces = match cfg.gripper_shape {
+            GripperShape::CollisionMesh => crate::hand_mesh::pieces_for(gripper),
+            GripperShape::Boxes => None,
+        };
+        // A piece in its box's frame, dilated by the collision margin (each vertex moved
+        // away from the piece's centroid).
+        let hull = |points: &[Vector], frame: &Pose| {
+            let centroid = points.iter().copied().sum::<Vector>() / points.len() as f32;
+            let moved: Vec<Vector> = points
+                .iter()
+                .map(|p| {
+                    let out = (*p - centroid).normalize_or_zero();
+                    frame.inverse_transform_point(*p + out * m as f32)
+                })
+                .collect();
+            ConvexPolyhedron::from_convex_hull(&moved)
+        };
+        let [palm_hull, fp_hull, fm_hull] = match pieces {
+            Some(p) => [
+                hull(&p.palm, &palm_pose),
+                hull(&p.finger_plus, &fp_pose),
+                hull(&p.finger_minus, &fm_pose),
+            ],
+            None => [None, None, None],
+        };
         let f = &gripper.finger;
         let [gy, gz] = cfg.ray_grid;
         let lerp = |a: f64, b: f64, i: usize, n: usize| {
@@ -142,9 +169,9 @@ impl HandGeometry {
         };
         Self {
             parts: [
-                (Part::Palm, palm_pose, palm),
-                (Part::FingerPlus, fp_pose, fp),
-                (Part::FingerMinus, fm_pose, fm),
+                (Part::Palm, palm_pose, palm, palm_hull),
+                (Part::FingerPlus, fp_pose, fp, fp_hull),
+                (Part::FingerMinus, fm_pose, fm, fm_hull),
             ],
             pads: [pad(1.0, gy, gz), pad(-1.0, gy, gz)],
             coarse_pads: [pad(1.0, 3, 3), pad(-1.0, 3, 3)],
@@ -153,8 +180,28 @@ impl HandGeometry {
     }
 }
 
-fn part_collides(mesh: &TriMesh, pose: &Pose, cuboid: &Cuboid, contained: bool) -> bool {
-    if crate::obb::box_hits_trimesh(mesh, pose, cuboid.half_extents) {
+fn part_collides(
+    mesh: &TriMesh,
+    pose: &Pose,
+    cuboid: &Cuboid,
+    hull: Option<&ConvexPolyhedron>,
+    contained: bool,
+) -> bool {
+    let hit = match hull {
+        None => crate::obb::box_hits_trimesh(mesh, pose, cuboid.half_extents),
+        Some(h) => crate::obb::box_hits_trimesh_with(mesh, pose, cuboid.half_extents, |a, b, c| {
+            // Triangles that touch the box: the exact test against the piece (GJK).
+            parry3d::query::intersection_test(
+                &Pose::IDENTITY,
+                &Triangle::new(a, b, c),
+                &Pose::IDENTITY,
+                h,
+            )
+            .map(|r| r.intersecting)
+            .unwrap_or(true)
+        }),
+    };
+    if hit {
         return true;
     }
     // A surface test misses a box wholly inside the object, or an object wholly
@@ -165,7 +212,11 @@ fn part_collides(mesh: &TriMesh, pose: &Pose, cuboid: &Cuboid, contained: bool) 
         }
         if let Some(v) = mesh.vertices().first() {
             let local = pose.inverse_transform_point(*v);
-            if local.abs().cmplt(cuboid.half_extents).all() {
+            let inside = match hull {
+                Some(h) => h.contains_local_point(local),
+                None => local.abs().cmplt(cuboid.half_extents).all(),
+            };
+            if inside {
                 return true;
             }
         }
@@ -180,16 +231,16 @@ pub fn collision(
     hand: &HandGeometry,
     pose: &Pose,
 ) -> Option<AnalyticVerdict> {
-    for (part, local, cuboid) in &hand.parts {
+    for (part, local, cuboid, hull) in &hand.parts {
         let world = *pose * *local;
-        if part_collides(object.trimesh(), &world, cuboid, true) {
+        if part_collides(object.trimesh(), &world, cuboid, hull.as_ref(), true) {
             return Some(AnalyticVerdict::Collision {
                 part: *part,
                 environment: false,
             });
         }
         if let Some(env) = environment
-            && part_collides(env.trimesh(), &world, cuboid, false)
+            && part_collides(env.trimesh(), &world, cuboid, hull.as_ref(), false)
         {
             return Some(AnalyticVerdict::Collision {
                 part: *part,
@@ -315,8 +366,11 @@ pub fn analyze(
         return result;
     };
     // The object fills the opening (the pads' travels add up to less than twice the
-    // clearance): it touches the open fingers.
-    if closing.travel[0] + closing.travel[1] < 2.0 * cfg.min_pad_clearance {
+    // clearance): it touches the open fingers, unless it lies flat against both pads.
+    let patch = closing.contacts[0].rays.min(closing.contacts[1].rays);
+    let broad = patch as f64 >= (cfg.filled_opening_min_patch * hand.pads[0].len() as f64).ceil()
+        && cfg.filled_opening_min_patch <= 1.0;
+    if closing.travel[0] + closing.travel[1] < 2.0 * cfg.min_pad_clearance && !broad {
         let k = if closing.travel[0] <= closing.travel[1] {
             0
         } else {

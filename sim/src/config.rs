@@ -48,9 +48,25 @@ pub enum ContactNormal {
     Mean,
 }
 
+/// The shapes of the open gripper in the analytic collision test.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GripperShape {
+    /// ACRONYM's collision mesh of the Panda (three convex pieces inside the gripper
+    /// boxes, tested exactly where a box touches the object); other grippers use boxes.
+    #[default]
+    CollisionMesh,
+    /// The palm and finger boxes only.
+    Boxes,
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AnalyticConfig {
+    /// Shapes of the open gripper for the collision test. Default `collision_mesh`:
+    /// ACRONYM's grasps were checked against that mesh, whose fingers narrow towards the
+    /// tip; boxes call rims and handles collisions that the real fingers clear.
+    pub gripper_shape: GripperShape,
     /// Rays across each pad: (along y, along z). Default 5 x 9.
     pub ray_grid: [usize; 2],
     /// Rays that land within this distance (m) of the first contact form the contact
@@ -69,6 +85,12 @@ pub struct AnalyticConfig {
     /// labels) keeps a collision distance of a few millimetres, and a grasp whose object
     /// barely fits the opening fails there. Default 0.004.
     pub min_pad_clearance: f64,
+    /// Except when both pads press on a broad patch: an object that fills the opening
+    /// but lies flat against both pads (at least this fraction of each pad's rays within
+    /// `contact_tolerance` of its first contact) is squeezed, not pushed out by the open
+    /// fingers' edges. Default 0.26 (12 of the 45 rays); 1.0 or more turns the
+    /// exception off. Calibrated on ACRONYM's mug (see docs/simulation.md).
+    pub filled_opening_min_patch: f64,
     /// How a pad's contact normal is taken from its patch of ray hits: `best`, the hit
     /// normal most aligned with the closing axis (a flat pad settles on an edge or a
     /// facet it straddles), or `mean`, the patch's mean normal. Default `best`.
@@ -85,12 +107,14 @@ pub struct AnalyticConfig {
 impl Default for AnalyticConfig {
     fn default() -> Self {
         Self {
+            gripper_shape: GripperShape::CollisionMesh,
             ray_grid: [5, 9],
             contact_tolerance: 0.002,
             friction: 1.0,
             mu_sweep: vec![0.2, 0.4, 0.6, 0.8, 1.0, 1.2],
             collision_margin: 0.0,
             min_pad_clearance: 0.004,
+            filled_opening_min_patch: 0.26,
             contact_normal: ContactNormal::Best,
             quality_samples: 4,
             min_closing_width: 0.001,
@@ -238,6 +262,9 @@ impl EvalConfig {
         }
         if !(a.min_pad_clearance >= 0.0 && a.min_pad_clearance < 0.02) {
             return bad("analytic.min_pad_clearance must be in [0, 0.02) m");
+        }
+        if !(a.filled_opening_min_patch >= 0.0 && a.filled_opening_min_patch.is_finite()) {
+            return bad("analytic.filled_opening_min_patch must be a fraction >= 0");
         }
         if a.quality_samples > 256 {
             return bad("analytic.quality_samples must be at most 256");

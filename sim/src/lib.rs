@@ -18,6 +18,7 @@ mod convert;
 pub mod error;
 pub mod evaluate;
 pub mod grasp_file;
+mod hand_mesh;
 pub mod mesh;
 mod obb;
 pub mod physics;

@@ -11,6 +11,17 @@ use parry3d::shape::TriMesh;
 /// Whether the box (`half` extents, placed at `pose` in the mesh frame) touches any
 /// triangle of `mesh`. Surfaces only: containment is tested separately.
 pub fn box_hits_trimesh(mesh: &TriMesh, pose: &Pose, half: Vector) -> bool {
+    box_hits_trimesh_with(mesh, pose, half, |_, _, _| true)
+}
+
+/// [`box_hits_trimesh`] with an exact test of a shape inside the box: `narrow` gets each
+/// triangle that touches the box, in the box frame, and says whether the shape touches it.
+pub fn box_hits_trimesh_with(
+    mesh: &TriMesh,
+    pose: &Pose,
+    half: Vector,
+    mut narrow: impl FnMut(Vector, Vector, Vector) -> bool,
+) -> bool {
     let c = pose.translation;
     let axes = [
         pose.rotation * Vector::X,
@@ -47,7 +58,8 @@ pub fn box_hits_trimesh(mesh: &TriMesh, pose: &Pose, half: Vector) -> bool {
                     (p - c).dot(axes[2]),
                 )
             };
-            if triangle_hits_box(local(t.a), local(t.b), local(t.c), half) {
+            let (a, b, tc) = (local(t.a), local(t.b), local(t.c));
+            if triangle_hits_box(a, b, tc, half) && narrow(a, b, tc) {
                 hit = true;
                 return TraversalAction::EarlyExit;
             }
