@@ -76,24 +76,32 @@ impl Surface for ObjectMesh {
             return Vec::new();
         }
         let mut out = Vec::with_capacity(n);
-        for (i, part) in self.parts.iter().enumerate() {
-            // Over-sample parts of a union: points buried in another part are dropped.
-            let share = part.area() / total;
-            let k = if self.part_count() > 1 {
-                (n as f64 * share * 1.5).ceil() as usize + 4
-            } else {
-                n
-            };
-            let (pts, nrm) = capgrasp_scan::sample_surface(
-                &part.vertices,
-                &part.triangles,
-                k,
-                crate::seeds::mix(seed, i as u64),
-            );
-            for (p, m) in pts.into_iter().zip(nrm) {
-                if self.part_count() == 1 || !self.inside_other_part(&p, Some(i)) {
-                    out.push((p, m));
+        // Over-sample parts of a union: points buried in another part are dropped. A
+        // union whose parts overlap a lot loses more than the first factor covers, so the
+        // factor doubles until n points survive.
+        for factor in [1.5, 3.0, 6.0, 12.0] {
+            out.clear();
+            for (i, part) in self.parts.iter().enumerate() {
+                let share = part.area() / total;
+                let k = if self.part_count() > 1 {
+                    (n as f64 * share * factor).ceil() as usize + 4
+                } else {
+                    n
+                };
+                let (pts, nrm) = capgrasp_scan::sample_surface(
+                    &part.vertices,
+                    &part.triangles,
+                    k,
+                    crate::seeds::mix(seed, i as u64),
+                );
+                for (p, m) in pts.into_iter().zip(nrm) {
+                    if self.part_count() == 1 || !self.inside_other_part(&p, Some(i)) {
+                        out.push((p, m));
+                    }
                 }
+            }
+            if out.len() >= n || self.part_count() == 1 {
+                break;
             }
         }
         if out.len() > n {

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::mesh::Mesh;
 
 /// Changes whenever the same seed would give a different object.
-pub const GENERATOR_VERSION: u32 = 1;
+pub const GENERATOR_VERSION: u32 = 2;
 
 /// Segments around the axis of revolved shapes.
 const SEGMENTS: usize = 32;

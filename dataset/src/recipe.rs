@@ -129,7 +129,15 @@ impl Recipe {
         };
         Self {
             train: vec![ObjectSource::Procedural { count: 110 }, dir(0, 110)],
-            held_out: vec![ObjectSource::Procedural { count: 22 }, dir(780, 20)],
+            // Held-out meshes start at file 760 so that 20 closed ones remain after the
+            // checks (780-799 hold 4 open or NaN meshes).
+            held_out: vec![ObjectSource::Procedural { count: 22 }, dir(760, 20)],
+            // Hand search: most antipodal pairs admit a collision-free roll; without it
+            // three in four candidates collide and positives are scarce.
+            antipodal: AntipodalConfig {
+                collision_free_tries: 8,
+                ..AntipodalConfig::default()
+            },
             ..Self::default()
         }
     }

@@ -165,3 +165,48 @@ fn bad_recipes_are_refused() {
     assert!(ObjectSource::parse("/no/such/folder", 1.0).is_err());
     assert!(Dataset::open(tmp.path()).is_err());
 }
+
+#[test]
+fn the_sim_labeler_reproduces_the_stored_labels_and_trains_the_discriminator() {
+    use capgrasp_dataset::training::{Network, load_training_set_with_labeler, train_network};
+    use capgrasp_models::train::GraspLabeler;
+    let tmp = tempfile::tempdir().unwrap();
+    let mut r = recipe();
+    r.train.truncate(1);
+    r.held_out.clear();
+    // Analytic labels do not depend on the evaluator's seed: relabelling must agree.
+    r.physics_fraction = 0.0;
+    generate(&r, tmp.path(), &Silent).unwrap();
+    let (set, labeler) = load_training_set_with_labeler(tmp.path(), Split::Train, &Silent).unwrap();
+    for (i, o) in set.objects.iter().enumerate() {
+        assert_eq!(labeler.label(i, &o.grasps), o.success, "{}", o.name);
+    }
+    let out = tmp.path().join("weights");
+    let config = serde_json::json!({
+        "training": {"epochs": 1, "batch_size": 4, "samples_per_epoch": 8, "validation_samples": 4},
+        "perturbed_per_object": 4
+    });
+    let run = train_network(
+        Network::Discriminator,
+        tmp.path(),
+        Some(&config),
+        &out,
+        false,
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(run.report.epochs.len(), 1);
+    assert!(out.join("discriminator.safetensors").is_file());
+    // A config with a typo is the caller's fault.
+    let bad = serde_json::json!({"training": {"epochs": "many"}});
+    let err = train_network(
+        Network::Sampler,
+        tmp.path(),
+        Some(&bad),
+        &out,
+        false,
+        &Silent,
+    )
+    .unwrap_err();
+    assert!(err.is_bad_input(), "{err}");
+}

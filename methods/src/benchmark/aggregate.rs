@@ -31,8 +31,30 @@ pub struct MethodAlphaRow {
     pub auc: Option<f64>,
     pub ground_truth: usize,
     pub covered: usize,
+    /// Success rate of each unit's [`TOP_K`] best-scored grasps, pooled over the units
+    /// (the paper's and issue's "top-10 scored grasps" figure).
+    pub top_k_success_rate: Option<f64>,
     /// Mean wall time of one sampling call, ms.
     pub sample_ms: f64,
+}
+
+/// Best-scored grasps per unit counted by [`MethodAlphaRow::top_k_success_rate`].
+pub const TOP_K: usize = 10;
+
+/// Successes and count among each unit's `k` best-scored grasps, summed over units.
+fn top_k_success(units: &[&UnitRecord], k: usize) -> Option<f64> {
+    let (mut successes, mut count) = (0usize, 0usize);
+    for unit in units {
+        let mut scored: Vec<(f32, bool)> =
+            unit.outcomes.iter().map(|o| (o.score, o.success)).collect();
+        // Stable sort: equal scores keep the method's order.
+        scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+        for (_, success) in scored.into_iter().take(k) {
+            successes += usize::from(success);
+            count += 1;
+        }
+    }
+    (count > 0).then(|| successes as f64 / count as f64)
 }
 
 /// Table II-like: one object and method over every alpha and sector.
@@ -101,6 +123,7 @@ pub fn aggregate(records: &[UnitRecord], methods: &[String], alphas_deg: &[f64])
                 auc: (ground_truth > 0).then_some(curve.auc),
                 ground_truth,
                 covered: units.iter().map(|r| r.covered).sum(),
+                top_k_success_rate: top_k_success(&units, TOP_K),
                 sample_ms: units.iter().map(|r| r.sample_ms).sum::<f64>() / units.len() as f64,
             });
             summary.curves.push(CurveSummary {
@@ -258,6 +281,22 @@ mod tests {
             .collect();
         assert_eq!(pts, vec![(0.25, 1.0), (0.5, 0.5), (0.5, 1.0 / 3.0)]);
         assert!((c.auc - (0.25 + 0.25 * 0.75)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn top_k_counts_each_units_best_scored_grasps() {
+        // Unit a: 12 grasps, the 10 best are 6 successes (scores given out of order);
+        // unit b: 2 grasps, 1 success. Pooled: 7 of 12.
+        let mut outs: Vec<(f32, bool, &[u32])> =
+            (0..10).map(|i| (1.0 + i as f32, i < 6, &[][..])).collect();
+        outs.push((0.5, true, &[]));
+        outs.push((0.1, true, &[]));
+        outs.reverse();
+        let a = unit("a", 0, 0, &outs);
+        let b = unit("b", 0, 0, &[(0.3, false, &[]), (0.9, true, &[])]);
+        let rate = top_k_success(&[&a, &b], TOP_K).unwrap();
+        assert!((rate - 7.0 / 12.0).abs() < 1e-12, "{rate}");
+        assert_eq!(top_k_success(&[], TOP_K), None);
     }
 
     #[test]

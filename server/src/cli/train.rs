@@ -1,15 +1,10 @@
 //! `capgrasp train sampler|discriminator --data DATASET --out DIR [--config FILE]`:
 //! train a CAPGrasp network on a dataset made by `capgrasp dataset`, with a progress bar.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use super::progress::ProgressTask;
-use capgrasp_dataset::format::Split;
-use capgrasp_dataset::training::load_training_set;
-use capgrasp_models::ModelError;
-use capgrasp_models::train::{
-    DiscriminatorTrainConfig, SamplerTrainConfig, TrainReport, train_discriminator, train_sampler,
-};
+use capgrasp_dataset::training::{Network as TrainedNetwork, train_network};
 
 use super::{CliError, Report};
 
@@ -39,50 +34,43 @@ pub struct Args {
     pub restart: bool,
 }
 
-fn read_config<T: serde::de::DeserializeOwned + Default>(
-    path: Option<&Path>,
-) -> Result<T, CliError> {
-    let Some(p) = path else {
-        return Ok(T::default());
-    };
-    let text = std::fs::read_to_string(p)
-        .map_err(|e| CliError::bad_input(format!("cannot read config {}: {e}", p.display())))?;
-    serde_json::from_str(&text)
-        .map_err(|e| CliError::bad_input(format!("invalid config {}: {e}", p.display())))
-}
-
-fn model_error(e: ModelError) -> CliError {
-    match e {
-        ModelError::BadConfig(_) | ModelError::BadTrainingSet(_) | ModelError::BadInput(_) => {
-            CliError::bad_input(e)
-        }
-        other => CliError::Failed(other.into()),
-    }
-}
-
 pub fn run(args: Args) -> Result<Report, CliError> {
+    let config = match &args.config {
+        None => None,
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| {
+                CliError::bad_input(format!("cannot read config {}: {e}", p.display()))
+            })?;
+            Some(
+                serde_json::from_str::<serde_json::Value>(&text).map_err(|e| {
+                    CliError::bad_input(format!("invalid config {}: {e}", p.display()))
+                })?,
+            )
+        }
+    };
+    let network = match args.network {
+        Network::Sampler => TrainedNetwork::Sampler,
+        Network::Discriminator => TrainedNetwork::Discriminator,
+    };
     // The bar draws on stderr (and not at all when it is not a terminal), so `--json`
     // output on stdout stays one object.
     let task = ProgressTask::new();
-    // The dataset crate's loader: stored views, labels, antipodal failures as hard negatives.
-    let set = load_training_set(&args.data, Split::Train, &task).map_err(|e| {
-        CliError::bad_input(format!("cannot load dataset {}: {e}", args.data.display()))
+    let run = train_network(
+        network,
+        &args.data,
+        config.as_ref(),
+        &args.out,
+        !args.restart,
+        &task,
+    )
+    .map_err(|e| {
+        if e.is_bad_input() {
+            CliError::bad_input(e)
+        } else {
+            CliError::Failed(e.into())
+        }
     })?;
-    let summary = set.validate().map_err(model_error)?;
-    let resume = !args.restart;
-    let (report, config): (TrainReport, serde_json::Value) = match args.network {
-        Network::Sampler => {
-            let cfg: SamplerTrainConfig = read_config(args.config.as_deref())?;
-            let r = train_sampler(&set, &cfg, &args.out, resume, &task).map_err(model_error)?;
-            (r, serde_json::to_value(&cfg).unwrap_or_default())
-        }
-        Network::Discriminator => {
-            let cfg: DiscriminatorTrainConfig = read_config(args.config.as_deref())?;
-            let r = train_discriminator(&set, &cfg, None, &args.out, resume, &task)
-                .map_err(model_error)?;
-            (r, serde_json::to_value(&cfg).unwrap_or_default())
-        }
-    };
+    let (summary, report) = (&run.summary, &run.report);
     task.finish();
     let mut human = format!(
         "trained the {:?} on {} objects ({} positives, {} failures, {} hard negatives) in {:.0} s; checkpoints in {}\n",
@@ -105,7 +93,7 @@ pub fn run(args: Args) -> Result<Report, CliError> {
         "network": format!("{:?}", args.network).to_lowercase(),
         "out": args.out.display().to_string(),
         "summary": summary,
-        "config": config,
+        "config": run.config,
         "report": report,
     });
     Ok(Report { human, json })
