@@ -44,6 +44,32 @@ fn main() {
             t.elapsed().as_secs_f64()
         );
         println!("{}", serde_json::to_string_pretty(&agreement).unwrap());
+        // Held-out check: even-indexed grasps vs odd-indexed ones (the few calibrated
+        // parameters were chosen looking at both; agreement on each half shows how
+        // much the numbers depend on the particular grasps).
+        let labels = data.labels.as_ref().unwrap();
+        for (half, name) in [(0usize, "even"), (1, "odd")] {
+            let pick =
+                |v: &[bool]| -> Vec<bool> { v.iter().skip(half).step_by(2).copied().collect() };
+            let l = pick(labels);
+            let a: Vec<bool> = outcomes.iter().map(|o| o.analytic_success).collect();
+            let p: Vec<bool> = outcomes
+                .iter()
+                .map(|o| o.physics_success.unwrap_or(false))
+                .collect();
+            let c: Vec<bool> = outcomes.iter().map(|o| o.success).collect();
+            let acc = |pred: &[bool]| {
+                capgrasp_sim::Agreement::new(&pick(pred), &l)
+                    .map(|x| x.accuracy)
+                    .unwrap_or(f64::NAN)
+            };
+            println!(
+                "{name} half: accuracy analytic {:.3} physics {:.3} combined {:.3}",
+                acc(&a),
+                acc(&p),
+                acc(&c)
+            );
+        }
         let mut verdicts = std::collections::BTreeMap::new();
         for (o, l) in outcomes.iter().zip(data.labels.as_ref().unwrap()) {
             *verdicts

@@ -122,9 +122,27 @@ impl Default for AnalyticConfig {
     }
 }
 
+/// How the physics stage represents the object.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObjectShape {
+    /// The object's own triangles near the hand (a local trimesh on the dynamic body,
+    /// against box fingers and palm), with the mass properties of the whole closed mesh.
+    /// Thin parts (rims, handles) keep their real thickness, but on ACRONYM's examples
+    /// it agreed worse (objects lost while shaking) and ran slower: not the default.
+    LocalTrimesh,
+    /// VHACD convex pieces of the whole object (coarse on thin parts).
+    #[default]
+    ConvexPieces,
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PhysicsConfig {
+    /// The object's collision shape. Default `convex_pieces`. With a local trimesh and an environment the
+    /// convex pieces are added too (they alone touch the environment: rapier makes no
+    /// contacts between two trimeshes).
+    pub object_shape: ObjectShape,
     /// Time step, s. Default 1/240.
     pub dt: f64,
     /// rapier's `length_unit`: the typical object size in metres (sets the allowed
@@ -184,6 +202,7 @@ pub struct PhysicsConfig {
 impl Default for PhysicsConfig {
     fn default() -> Self {
         Self {
+            object_shape: ObjectShape::ConvexPieces,
             dt: 1.0 / 240.0,
             length_unit: 0.1,
             solver_iterations: 4,

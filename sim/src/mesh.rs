@@ -4,6 +4,7 @@
 use std::sync::{Arc, OnceLock};
 
 use nalgebra::{Point3, Vector3};
+use parry3d::mass_properties::MassProperties;
 use parry3d::math::{Pose, Vector};
 use parry3d::query::PointQuery;
 use parry3d::shape::{SharedShape, TriMesh, TriMeshFlags};
@@ -72,6 +73,8 @@ pub struct ObjectMesh {
     lower: Point3<f64>,
     upper: Point3<f64>,
     pieces: Arc<OnceLock<ConvexPieces>>,
+    /// Mass properties of the closed mesh at unit density (None: no positive volume).
+    unit_mass: Arc<OnceLock<Option<MassProperties>>>,
 }
 
 impl std::fmt::Debug for ObjectMesh {
@@ -99,6 +102,7 @@ impl ObjectMesh {
             lower,
             upper,
             pieces: Arc::new(OnceLock::new()),
+            unit_mass: Arc::new(OnceLock::new()),
         })
     }
 
@@ -174,6 +178,26 @@ impl ObjectMesh {
     /// Whether a point (object frame) lies inside the closed surface.
     pub fn contains(&self, p: &Point3<f64>) -> bool {
         self.trimesh.contains_local_point(convert::point(p))
+    }
+
+    /// Mass properties of the solid the closed mesh bounds, at `density` (kg/m^3):
+    /// ACRONYM's mass is volume x density. Computed once; `None` when the mesh has no
+    /// positive volume (open, or facing inward).
+    pub fn mass_properties(&self, density: f64) -> Option<MassProperties> {
+        let unit = self.unit_mass.get_or_init(|| {
+            let m = &self.trimesh;
+            let mp = MassProperties::from_trimesh(1.0, m.vertices(), m.indices());
+            (mp.mass() > 0.0 && mp.mass().is_finite()).then_some(mp)
+        });
+        unit.map(|u| {
+            let d = density as f32;
+            MassProperties::with_principal_inertia_frame(
+                u.local_com,
+                u.mass() * d,
+                u.principal_inertia() * d,
+                u.principal_inertia_local_frame,
+            )
+        })
     }
 
     /// Convex pieces for the physics stage, computed once (VHACD) and shared.

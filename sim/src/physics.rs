@@ -8,7 +8,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{GravityMode, PhysicsConfig};
+use crate::config::{GravityMode, ObjectShape, PhysicsConfig};
 use crate::convert;
 use crate::mesh::{Environment, ObjectMesh};
 
@@ -132,6 +132,13 @@ impl World {
         w.integration_parameters.dt = cfg.dt as f32;
         w.integration_parameters.length_unit = cfg.length_unit as f32;
         w.integration_parameters.num_solver_iterations = cfg.solver_iterations;
+        // rapier's automatic CCD sweeps fast dynamic bodies against fixed colliders only
+        // (no body here asks for more), and building each sweep computes every convex
+        // piece's mass properties: without an environment it is pure cost (a third of
+        // the physics time), so it is off; with one it stays on.
+        if environment.is_none() {
+            w.integration_parameters.max_ccd_substeps = 0;
+        }
         w.integration_parameters.contact_softness = SpringCoefficients {
             natural_frequency: cfg.contact_frequency as f32,
             damping_ratio: cfg.contact_damping_ratio as f32,
@@ -202,28 +209,74 @@ impl World {
             fingers[k] = fh;
         }
 
-        let object_body = w.bodies.insert(
-            RigidBodyBuilder::dynamic()
-                .can_sleep(false)
-                .linear_damping(cfg.closing_damping as f32)
-                .angular_damping(cfg.closing_damping as f32),
-        );
+        // Mass properties of the closed mesh (ACRONYM's mass: volume x density); the
+        // convex pieces overestimate the volume of thin and concave parts.
+        let mesh_mass = object.mass_properties(cfg.density);
+        let region = hand_region(gripper, cfg, grasp);
+        let local = match (cfg.object_shape, mesh_mass) {
+            (ObjectShape::LocalTrimesh, Some(_)) => local_trimesh(object, &region),
+            _ => None,
+        };
+        let mut body = RigidBodyBuilder::dynamic()
+            .can_sleep(false)
+            .linear_damping(cfg.closing_damping as f32)
+            .angular_damping(cfg.closing_damping as f32);
+        if let Some(mass) = mesh_mass {
+            body = body.additional_mass_properties(mass);
+        }
+        let object_body = w.bodies.insert(body);
         let object_groups = InteractionGroups::new(
             OBJECT_GROUP,
             HAND_GROUP | ENV_GROUP,
             InteractionTestMode::And,
         );
         let mut object_colliders = Vec::new();
-        for (pose, shape) in object.convex_pieces() {
-            let c = ColliderBuilder::new(shape.clone())
-                .position(*pose)
-                .density(cfg.density as f32)
+        if let Some(mesh) = local {
+            let c = ColliderBuilder::new(SharedShape::new(mesh))
+                .mass_properties(MassProperties::default())
                 .friction(cfg.friction as f32)
-                .collision_groups(object_groups);
+                .collision_groups(InteractionGroups::new(
+                    OBJECT_GROUP,
+                    HAND_GROUP,
+                    InteractionTestMode::And,
+                ));
             object_colliders.push(
                 w.colliders
                     .insert_with_parent(c, object_body, &mut w.bodies),
             );
+        }
+        // Convex pieces: the whole object (convex_pieces mode, or a fallback), or only
+        // against the environment next to the local trimesh. Without an environment,
+        // pieces out of the hand's reach are left out (they never touch the hand and
+        // the mass comes from the mesh): fewer pairs for the broad and narrow phase.
+        let pieces_touch_hand = object_colliders.is_empty();
+        if pieces_touch_hand || environment.is_some() {
+            let groups = if pieces_touch_hand {
+                object_groups
+            } else {
+                InteractionGroups::new(OBJECT_GROUP, ENV_GROUP, InteractionTestMode::And)
+            };
+
+            let prune = mesh_mass.is_some() && environment.is_none();
+            for (pose, shape) in object.convex_pieces() {
+                if prune && !shape.compute_aabb(pose).intersects(&region) {
+                    continue;
+                }
+                let c = ColliderBuilder::new(shape.clone()).position(*pose);
+                // Massless pieces when the mesh gives the mass: an explicit zero skips
+                // rapier's per-collider mass computation (a hull-to-trimesh conversion).
+                let c = match mesh_mass {
+                    Some(_) => c.mass_properties(MassProperties::default()),
+                    None => c.density(cfg.density as f32),
+                };
+                let c = c.friction(cfg.friction as f32).collision_groups(groups);
+                let h = w
+                    .colliders
+                    .insert_with_parent(c, object_body, &mut w.bodies);
+                if pieces_touch_hand {
+                    object_colliders.push(h);
+                }
+            }
         }
         if let Some(env) = environment {
             let fixed = w.bodies.insert(RigidBodyBuilder::fixed());
@@ -306,6 +359,59 @@ impl World {
             object: PoseRecord::from_pose(&self.pose(self.object)),
         }
     }
+}
+
+/// The region (object frame) the hand can touch during the protocol: the fingers' and
+/// palm's reach grown by the allowed slip and a margin.
+fn hand_region(gripper: &Gripper, cfg: &PhysicsConfig, grasp: &Isometry3<f64>) -> Aabb {
+    let f = &gripper.finger;
+    let grow = cfg.max_slip + 0.02;
+    let hx = gripper.max_opening / 2.0 + f.thickness + grow;
+    let hy = f.half_width.max(gripper.palm.half_extents[1]) + grow;
+    let palm_top = gripper.palm.center[2] + gripper.palm.half_extents[2];
+    let (z0, z1) = (palm_top - grow, f.z_max + grow);
+    let corners = (0..8).map(|i| {
+        let p = nalgebra::Point3::new(
+            if i & 1 == 0 { -hx } else { hx },
+            if i & 2 == 0 { -hy } else { hy },
+            if i & 4 == 0 { z0 } else { z1 },
+        );
+        convert::point(&(grasp * p))
+    });
+    Aabb::from_points(corners)
+}
+
+/// The object's triangles in `region`, as a trimesh in the object frame; `None` when
+/// nothing is there.
+fn local_trimesh(object: &ObjectMesh, region: &Aabb) -> Option<TriMesh> {
+    let mesh = object.trimesh();
+    let mut remap = std::collections::HashMap::new();
+    let mut vertices = Vec::new();
+    let mut indices = Vec::new();
+    for t in mesh.bvh().intersect_aabb(region) {
+        let tri = mesh.indices()[t as usize];
+        let mut out = [0u32; 3];
+        for (k, v) in tri.iter().enumerate() {
+            out[k] = *remap.entry(*v).or_insert_with(|| {
+                vertices.push(mesh.vertices()[*v as usize]);
+                (vertices.len() - 1) as u32
+            });
+        }
+        indices.push(out);
+    }
+    if indices.is_empty() {
+        return None;
+    }
+    // Internal-edge fixing keeps a pad sliding over the patch from catching on the
+    // edges between its triangles; it needs a clean topology, so fall back without it.
+    let local = TriMesh::with_flags(
+        vertices.clone(),
+        indices.clone(),
+        TriMeshFlags::FIX_INTERNAL_EDGES,
+    )
+    .or_else(|_| TriMesh::new(vertices, indices))
+    .ok()?;
+    Some(local)
 }
 
 /// Position along a bang-bang profile: accelerate at `a` for half of `total`, brake for
