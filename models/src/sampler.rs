@@ -22,6 +22,7 @@ use crate::conditioning::{PreparedCloud, grasps_from_tensors};
 use crate::error::ModelError;
 use crate::geometry::{ApproachSpace, Cone, Grasp};
 use crate::nets::cvae::Conditioning;
+use crate::nets::pointnet2::inference_mode;
 use crate::nets::{BatchGrouping, Cvae, Discriminator, GroupingSample};
 use crate::refine::{GraspScorer, RefineConfig, gradient_ascent, metropolis_hastings};
 use crate::task::Task;
@@ -407,7 +408,9 @@ impl Sampler {
             let c = self
                 .cvae
                 .condition_tensor(&rows[done..done + m], &self.device)?;
-            let d = self.cvae.decode(&g, &g.positions(None, &clouds)?, &z, &c)?;
+            let positions = g.positions(None, &clouds)?;
+            // Sampling needs no gradients: the fused backbone path.
+            let d = inference_mode(|| self.cvae.decode(&g, &positions, &z, &c))?;
             out.extend(grasps_from_tensors(&d.quaternion, &d.translation)?);
             done += m;
         }

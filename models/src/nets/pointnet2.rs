@@ -19,6 +19,31 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::ModelError;
 
+mod fused;
+
+thread_local! {
+    static INFERENCE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `f` with the backbones in inference mode: on this thread, [`PointNet2::forward`]
+/// takes the fused path ([`PointNet2::forward_fused`]), which gives the same outputs
+/// several times faster but records no autograd graph, so nothing inside may need
+/// gradients through a backbone. Training and gradient refinement never use it.
+pub fn inference_mode<T>(f: impl FnOnce() -> T) -> T {
+    struct Restore(bool);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            INFERENCE.with(|c| c.set(self.0));
+        }
+    }
+    let _restore = Restore(INFERENCE.with(|c| c.replace(true)));
+    f()
+}
+
+fn in_inference_mode() -> bool {
+    INFERENCE.with(|c| c.get())
+}
+
 /// One set-abstraction level.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SetAbstractionConfig {
@@ -259,17 +284,18 @@ pub struct GroupingSample<'a> {
     pub prefix: &'a [Point3<f32>],
 }
 
-/// Gather indices of one level of a batch.
+/// Gather indices of one level of a batch, kept as plain vectors: the candle graph turns
+/// them into index tensors, the fused inference path reads them directly.
 struct LevelIndices {
     /// (M * K * S) indices of the grouped points into the flattened (M * P0, 3)
     /// level-0 positions (prefix first, then the cloud).
-    points: Tensor,
+    points: Vec<u32>,
     /// (M * K) indices of the centroids into the same positions.
-    centres: Tensor,
+    centres: Vec<u32>,
     /// (M * K * S) indices into the previous level's flattened features (level >= 1).
-    features: Option<Tensor>,
-    /// (M, K, S, 1) flag: the grouped point is a prefix point (level 0 with a prefix).
-    flag: Option<Tensor>,
+    features: Option<Vec<u32>>,
+    /// (M * K * S) flag: the grouped point is a prefix point (level 0 with a prefix).
+    flag: Option<Vec<f32>>,
     shape: (usize, usize),
     radius: f32,
 }
@@ -283,8 +309,9 @@ pub struct BatchGrouping {
     num_points: usize,
     levels: Vec<LevelIndices>,
     /// (M * P_last) indices of the last level's points into the level-0 positions.
-    global: Tensor,
+    global: Vec<u32>,
     global_points: usize,
+    device: Device,
 }
 
 impl BatchGrouping {
@@ -380,18 +407,10 @@ impl BatchGrouping {
                 next_obj.push(centres.clone());
             }
             levels.push(LevelIndices {
-                points: Tensor::from_vec(pts, m * k * s_n, device)?,
-                centres: Tensor::from_vec(ctr, m * k, device)?,
-                features: if li > 0 {
-                    Some(Tensor::from_vec(feat, m * k * s_n, device)?)
-                } else {
-                    None
-                },
-                flag: if li == 0 && q > 0 {
-                    Some(Tensor::from_vec(flag, (m, k, s_n, 1), device)?)
-                } else {
-                    None
-                },
+                points: pts,
+                centres: ctr,
+                features: (li > 0).then_some(feat),
+                flag: (li == 0 && q > 0).then_some(flag),
                 shape: (k, s_n),
                 radius: l.radius,
             });
@@ -409,8 +428,9 @@ impl BatchGrouping {
             prefix: q,
             num_points: config.num_points,
             levels,
-            global: Tensor::from_vec(global, m * last, device)?,
+            global,
             global_points: last,
+            device: device.clone(),
         })
     }
 
@@ -560,18 +580,24 @@ impl PointNet2 {
         positions: &Tensor,
         sample_features: Option<&Tensor>,
     ) -> candle_core::Result<Tensor> {
+        if in_inference_mode() {
+            return self.forward_fused(g, positions, sample_features);
+        }
         let m = g.batch;
         let p0 = g.prefix + g.num_points;
         let flat = positions.reshape((m * p0, 3))?;
+        let dev = &g.device;
         let mut feats: Option<Tensor> = None;
         for (li, (mlp, idx)) in self.levels.iter().zip(&g.levels).enumerate() {
             let (k, s) = idx.shape;
-            let grouped = flat.index_select(&idx.points, 0)?.reshape((m, k, s, 3))?;
-            let centres = flat.index_select(&idx.centres, 0)?.reshape((m, k, 1, 3))?;
+            let points = Tensor::from_slice(&idx.points, m * k * s, dev)?;
+            let centres = Tensor::from_slice(&idx.centres, m * k, dev)?;
+            let grouped = flat.index_select(&points, 0)?.reshape((m, k, s, 3))?;
+            let centres = flat.index_select(&centres, 0)?.reshape((m, k, 1, 3))?;
             let rel = (grouped.broadcast_sub(&centres)? * (1.0 / idx.radius as f64))?;
             let mut parts = vec![rel];
             if let Some(f) = &idx.flag {
-                parts.push(f.clone());
+                parts.push(Tensor::from_slice(f, (m, k, s, 1), dev)?);
             }
             if li == 0 {
                 if let Some(f) = sample_features {
@@ -584,9 +610,10 @@ impl PointNet2 {
                 }
             } else if let (Some(prev), Some(fi)) = (&feats, &idx.features) {
                 let (_, p, c) = prev.dims3()?;
+                let fi = Tensor::from_slice(fi, m * k * s, dev)?;
                 parts.push(
                     prev.reshape((m * p, c))?
-                        .index_select(fi, 0)?
+                        .index_select(&fi, 0)?
                         .reshape((m, k, s, c))?,
                 );
             }
@@ -594,7 +621,8 @@ impl PointNet2 {
             feats = Some(mlp.forward(&input)?.max(2)?);
         }
         let p = g.global_points;
-        let xyz = (flat.index_select(&g.global, 0)?.reshape((m, p, 3))?
+        let global = Tensor::from_slice(&g.global, m * p, dev)?;
+        let xyz = (flat.index_select(&global, 0)?.reshape((m, p, 3))?
             * (1.0 / self.config.global_scale as f64))?;
         let mut parts = vec![xyz];
         match feats {
@@ -626,6 +654,20 @@ impl PointNet2 {
     }
 }
 
+impl PointNet2 {
+    /// The same function as [`PointNet2::forward`] (equal up to float rounding), computed
+    /// tile by tile without temporaries or autograd: the output is a plain tensor that
+    /// no gradient flows through. Used for sampling and scoring.
+    pub fn forward_fused(
+        &self,
+        g: &BatchGrouping,
+        positions: &Tensor,
+        sample_features: Option<&Tensor>,
+    ) -> candle_core::Result<Tensor> {
+        fused::forward(self, g, positions, sample_features)
+    }
+}
+
 /// Resample a cloud to exactly `n` points: farthest point sampling (repeating when the
 /// cloud is smaller). Deterministic.
 pub fn resample_cloud(cloud: &[Point3<f32>], n: usize) -> Vec<Point3<f32>> {
@@ -642,4 +684,188 @@ pub fn centroid(cloud: &[Point3<f32>]) -> nalgebra::Vector3<f64> {
         s += p.coords.cast::<f64>();
     }
     s / cloud.len().max(1) as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_core::{DType, Device, Tensor};
+    use candle_nn::{VarBuilder, VarMap};
+    use nalgebra::Point3;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+
+    /// Overwrites every variable with seeded N(0, 0.5) values: reproducible weights
+    /// whose biases are non-zero too (candle's own init is unseeded and zero-biased).
+    fn seed_varmap(vm: &VarMap, seed: u64) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let data = vm.data().lock().unwrap();
+        let mut names: Vec<&String> = data.keys().collect();
+        names.sort();
+        for name in names {
+            let var = &data[name];
+            let n = var.elem_count();
+            let v: Vec<f32> = (0..n).map(|_| rng.random_range(-0.5f32..0.5)).collect();
+            var.set(&Tensor::from_vec(v, var.shape(), &Device::Cpu).unwrap())
+                .unwrap();
+        }
+    }
+
+    fn random_points(rng: &mut ChaCha8Rng, n: usize, extent: f32) -> Vec<Point3<f32>> {
+        (0..n)
+            .map(|_| {
+                Point3::new(
+                    rng.random_range(-extent..extent),
+                    rng.random_range(-extent..extent),
+                    rng.random_range(-extent..extent),
+                )
+            })
+            .collect()
+    }
+
+    fn tiny_config(levels: bool, fc: bool) -> PointNet2Config {
+        PointNet2Config {
+            num_points: 96,
+            levels: if levels {
+                vec![
+                    SetAbstractionConfig {
+                        npoint: 24,
+                        radius: 0.04,
+                        nsample: 8,
+                        mlp: vec![16, 16, 24],
+                    },
+                    SetAbstractionConfig {
+                        npoint: 6,
+                        radius: 0.08,
+                        nsample: 5,
+                        mlp: vec![24, 32],
+                    },
+                ]
+            } else {
+                Vec::new()
+            },
+            global_mlp: vec![32, 40],
+            fc: if fc { vec![24, 16] } else { Vec::new() },
+            global_scale: 0.1,
+        }
+    }
+
+    /// Runs the graph and the fused path on the same random batch and compares them.
+    fn compare(config: &PointNet2Config, features: usize, prefix: usize, seed: u64) {
+        let dev = Device::Cpu;
+        let vm = VarMap::new();
+        let vb = VarBuilder::from_varmap(&vm, DType::F32, &dev);
+        let net = PointNet2::new(config, features, prefix > 0, vb).unwrap();
+        seed_varmap(&vm, seed);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed + 1);
+        let m = 5;
+        let cloud = random_points(&mut rng, config.num_points, 0.05);
+        let grouping = ObjectGrouping::new(config, &cloud).unwrap();
+        // Grasp-like prefixes near and far from the object.
+        let prefixes: Vec<Vec<Point3<f32>>> = (0..m)
+            .map(|_| random_points(&mut rng, prefix, 0.09))
+            .collect();
+        let samples: Vec<GroupingSample<'_>> = prefixes
+            .iter()
+            .map(|p| GroupingSample {
+                grouping: &grouping,
+                cloud: &cloud,
+                prefix: p,
+            })
+            .collect();
+        let g = BatchGrouping::new(config, &samples, &dev).unwrap();
+        let clouds = BatchGrouping::clouds_tensor(&vec![&cloud[..]; m], &dev).unwrap();
+        let pre = points_tensor(&prefixes, &dev).unwrap();
+        let pos = g.positions(Some(&pre), &clouds).unwrap();
+        let f = (features > 0).then(|| {
+            let v: Vec<f32> = (0..m * features)
+                .map(|_| rng.random_range(-1f32..1.0))
+                .collect();
+            Tensor::from_vec(v, (m, features), &dev).unwrap()
+        });
+
+        let graph: Vec<Vec<f32>> = net
+            .forward(&g, &pos, f.as_ref())
+            .unwrap()
+            .to_vec2()
+            .unwrap();
+        let fused: Vec<Vec<f32>> = net
+            .forward_fused(&g, &pos, f.as_ref())
+            .unwrap()
+            .to_vec2()
+            .unwrap();
+        let moded: Vec<Vec<f32>> = inference_mode(|| net.forward(&g, &pos, f.as_ref()))
+            .unwrap()
+            .to_vec2()
+            .unwrap();
+        assert_eq!(fused, moded, "inference mode dispatches to the fused path");
+        assert!(!in_inference_mode(), "inference mode is restored");
+        assert_eq!(graph.len(), m);
+        let mut spread = 0f32;
+        for (a, b) in graph.iter().zip(&fused) {
+            assert_eq!(a.len(), b.len());
+            for (x, y) in a.iter().zip(b) {
+                assert!(
+                    (x - y).abs() <= 1e-5 * (1.0 + x.abs()),
+                    "graph {x} vs fused {y}"
+                );
+                spread = spread.max((x - graph[0][0]).abs());
+            }
+        }
+        // Random weights must give a non-degenerate output, or the comparison is empty.
+        assert!(spread > 1e-3, "outputs are all equal: {spread}");
+    }
+
+    #[test]
+    fn fused_matches_graph_decoder_like() {
+        compare(&tiny_config(true, true), 5, 0, 11);
+    }
+
+    #[test]
+    fn fused_matches_graph_discriminator_like() {
+        compare(&tiny_config(true, true), 0, 6, 12);
+    }
+
+    #[test]
+    fn fused_matches_graph_with_prefix_and_features() {
+        compare(&tiny_config(true, false), 3, 2, 13);
+    }
+
+    #[test]
+    fn fused_matches_graph_without_levels() {
+        compare(&tiny_config(false, true), 4, 6, 14);
+        compare(&tiny_config(false, false), 2, 0, 15);
+    }
+
+    #[test]
+    fn fused_matches_graph_at_the_shipped_size() {
+        compare(&PointNet2Config::small(), 0, 6, 16);
+        compare(&PointNet2Config::small(), 5, 0, 17);
+    }
+
+    #[test]
+    fn fused_rejects_a_wrong_positions_shape() {
+        let dev = Device::Cpu;
+        let config = tiny_config(true, true);
+        let vm = VarMap::new();
+        let net = PointNet2::new(
+            &config,
+            0,
+            false,
+            VarBuilder::from_varmap(&vm, DType::F32, &dev),
+        )
+        .unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let cloud = random_points(&mut rng, config.num_points, 0.05);
+        let grouping = ObjectGrouping::new(&config, &cloud).unwrap();
+        let sample = GroupingSample {
+            grouping: &grouping,
+            cloud: &cloud,
+            prefix: &[],
+        };
+        let g = BatchGrouping::new(&config, &[sample], &dev).unwrap();
+        let short = Tensor::zeros((1, 10, 3), DType::F32, &dev).unwrap();
+        assert!(net.forward_fused(&g, &short, None).is_err());
+    }
 }
