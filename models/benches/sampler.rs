@@ -3,6 +3,10 @@
 //! configuration; plus a 1024^3 f32 matmul to measure this machine's peak, so the
 //! fraction of peak the forward pass reaches can be reported.
 //!
+//! The backbone forward passes of 200 samples are also timed both ways in the same run:
+//! the candle graph (training, gradients) and the fused inference path that sampling and
+//! scoring use, with their fraction of the measured matmul peak.
+//!
 //! Run: `cargo bench -p capgrasp-models --bench sampler`. The weights are freshly
 //! initialised: the cost of a forward pass does not depend on their values.
 
@@ -11,7 +15,11 @@ use std::time::{Duration, Instant};
 
 use candle_core::{Device, Tensor};
 use capgrasp_models::conditioning::PreparedCloud;
-use capgrasp_models::nets::{CvaeConfig, DiscriminatorConfig};
+use capgrasp_models::conditioning::control_points_f32;
+use capgrasp_models::nets::pointnet2::{inference_mode, points_tensor};
+use capgrasp_models::nets::{
+    BatchGrouping, CvaeConfig, DiscriminatorConfig, GroupingSample, PointNet2,
+};
 use capgrasp_models::refine::{GraspScorer, RefineConfig, metropolis_hastings};
 use capgrasp_models::task::Silent;
 use capgrasp_models::weights::{
@@ -55,6 +63,27 @@ fn time<F: FnMut()>(mut f: F, reps: usize) -> f64 {
         f();
     }
     t.elapsed().as_secs_f64() / reps as f64
+}
+
+/// Graph and fused forward passes of one backbone batch.
+struct ForwardCase<'a> {
+    net: &'a PointNet2,
+    grouping: BatchGrouping,
+    positions: Tensor,
+    features: Option<Tensor>,
+    flops: f64,
+}
+
+impl ForwardCase<'_> {
+    fn graph(&self) -> Tensor {
+        self.net
+            .forward(&self.grouping, &self.positions, self.features.as_ref())
+            .unwrap()
+    }
+
+    fn fused(&self) -> Tensor {
+        inference_mode(|| self.graph())
+    }
 }
 
 fn bench(c: &mut Criterion) {
@@ -109,6 +138,78 @@ fn bench(c: &mut Criterion) {
         3,
     );
 
+    // The two backbones alone, 200 samples each: decoder (z + alpha per sample) and
+    // discriminator (the 6 control points of 200 generated grasps as prefixes).
+    let vm = candle_nn::VarMap::new();
+    let vb = candle_nn::VarBuilder::from_varmap(&vm, candle_core::DType::F32, &dev);
+    let decoder = PointNet2::new(&sc.backbone, sc.latent + 1, false, vb.pp("decoder")).unwrap();
+    let disc_net = PointNet2::new(&dc.backbone, 0, true, vb.pp("discriminator")).unwrap();
+    let gen_pts = gen_cloud.in_approach_space(&space);
+    let no_prefix: Vec<GroupingSample<'_>> = (0..200)
+        .map(|_| GroupingSample {
+            grouping: &gen_cloud.grouping,
+            cloud: &gen_pts,
+            prefix: &[],
+        })
+        .collect();
+    let clouds_200 = |pts: &[Point3<f32>]| {
+        BatchGrouping::clouds_tensor(&[pts], &dev)
+            .unwrap()
+            .broadcast_as((200, pts.len(), 3))
+            .unwrap()
+            .contiguous()
+            .unwrap()
+    };
+    let dec_g = BatchGrouping::new(&sc.backbone, &no_prefix, &dev).unwrap();
+    let dec_pos = dec_g.positions(None, &clouds_200(&gen_pts)).unwrap();
+    let decoder_case = ForwardCase {
+        net: &decoder,
+        grouping: dec_g,
+        positions: dec_pos,
+        features: Some(Tensor::randn(0f32, 1.0, (200, sc.latent + 1), &dev).unwrap()),
+        flops: 200.0 * sc.backbone.flops_per_sample(sc.latent + 1, 0),
+    };
+    let prefixes: Vec<Vec<Point3<f32>>> = starts.iter().map(control_points_f32).collect();
+    let with_prefix: Vec<GroupingSample<'_>> = prefixes
+        .iter()
+        .map(|p| GroupingSample {
+            grouping: &prepared.grouping,
+            cloud: &pts,
+            prefix: p,
+        })
+        .collect();
+    let disc_g = BatchGrouping::new(&dc.backbone, &with_prefix, &dev).unwrap();
+    let pre = points_tensor(&prefixes, &dev).unwrap();
+    let disc_pos = disc_g.positions(Some(&pre), &clouds_200(&pts)).unwrap();
+    let disc_case = ForwardCase {
+        net: &disc_net,
+        grouping: disc_g,
+        positions: disc_pos,
+        features: None,
+        flops: 200.0 * dc.backbone.flops_per_sample(0, 6),
+    };
+    for (name, case) in [("decoder", &decoder_case), ("discriminator", &disc_case)] {
+        let graph = time(|| drop(black_box(case.graph())), 5);
+        let fused = time(|| drop(black_box(case.fused())), 10);
+        let diff = (case.graph() - case.fused())
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        println!(
+            "capgrasp-bench {name}_forward_200 graph_ms={:.1} fused_ms={:.1} speedup={:.2} \
+             graph_fraction_of_peak={:.3} fused_fraction_of_peak={:.3} max_abs_diff={diff:.2e}",
+            graph * 1e3,
+            fused * 1e3,
+            graph / fused,
+            case.flops / graph / peak,
+            case.flops / fused / peak,
+        );
+    }
+
     println!(
         "capgrasp-bench matmul_1024_ms={:.2} peak_gflops={:.1} sample_score_200_ms={:.1} forward_gflops={:.1} \
          fraction_of_peak={:.3} constrained_mh_20x200_ms={:.0} threads={}",
@@ -133,6 +234,18 @@ fn bench(c: &mut Criterion) {
     });
     g.bench_function("constrained_mh_20_steps_200", |bch| {
         bch.iter(|| metropolis_hastings(&scorer, &starts, Some(&cone_a), &cfg, 9, &Silent).unwrap())
+    });
+    g.bench_function("decoder_forward_200_graph", |bch| {
+        bch.iter(|| decoder_case.graph())
+    });
+    g.bench_function("decoder_forward_200_fused", |bch| {
+        bch.iter(|| decoder_case.fused())
+    });
+    g.bench_function("discriminator_forward_200_graph", |bch| {
+        bch.iter(|| disc_case.graph())
+    });
+    g.bench_function("discriminator_forward_200_fused", |bch| {
+        bch.iter(|| disc_case.fused())
     });
     g.finish();
 }
