@@ -91,6 +91,7 @@ pub struct HandGeometry {
     parts: [(Part, Pose, Cuboid, Option<ConvexPolyhedron>); 3],
     /// Ray origins on the +x pad and the -x pad.
     pads: [Vec<Vector>; 2],
+    grid: PadGrid,
     /// A 3 x 3 grid per pad for the perturbed copies behind the robust quality.
     coarse_pads: [Vec<Vector>; 2],
     opening: f32,
@@ -173,8 +174,9 @@ impl HandGeometry {
                 (Part::FingerPlus, fp_pose, fp, fp_hull),
                 (Part::FingerMinus, fm_pose, fm, fm_hull),
             ],
-            pads: [pad(1.0, gy, gz), pad(-1.0, gy, gz)],
+            grid: PadGrid::of(&pad(1.0, gy, gz)),
             coarse_pads: [pad(1.0, 3, 3), pad(-1.0, 3, 3)],
+            pads: [pad(1.0, gy, gz), pad(-1.0, gy, gz)],
             opening: opening as f32,
         }
     }
@@ -259,21 +261,128 @@ struct Closing {
     width: f64,
 }
 
-fn close(
+/// One ray's hit: travel to the surface, the point and the outward normal (object frame).
+type Hit = (f32, Vector, Vector);
+
+/// The regular grid of ray origins over a pad, in the gripper frame (both pads share
+/// it; they sit at x = +-opening/2). Origins are listed z-major, as in `HandGeometry`.
+#[derive(Clone, Debug)]
+struct PadGrid {
+    y: Vec<f32>,
+    z: Vec<f32>,
+}
+
+impl PadGrid {
+    fn of(origins: &[Vector]) -> Self {
+        let mut y: Vec<f32> = origins.iter().map(|o| o.y).collect();
+        let mut z: Vec<f32> = origins.iter().map(|o| o.z).collect();
+        for v in [&mut y, &mut z] {
+            v.sort_by(f32::total_cmp);
+            v.dedup();
+        }
+        Self { y, z }
+    }
+
+    /// Indices of the grid values within [lo, hi] (the values are ascending).
+    fn range(values: &[f32], lo: f32, hi: f32) -> std::ops::Range<usize> {
+        let start = values.partition_point(|v| *v < lo);
+        let end = values.partition_point(|v| *v <= hi);
+        start..end.max(start)
+    }
+}
+
+/// Each pad's ray hits, by orthographic rasterisation: the rays are parallel (the
+/// closing axis), so instead of one BVH traversal per ray, one traversal collects the
+/// triangles in the box between the pads and each is scanned over the grid cells its
+/// projection covers. Same hits as casting the rays (`hits_by_rays`), several times
+/// faster.
+fn hits_by_raster(
+    object: &ObjectMesh,
+    hand: &HandGeometry,
+    grid: &PadGrid,
+    pose: &Pose,
+    hits: &mut [Vec<Hit>; 2],
+) {
+    let (ny, nz) = (grid.y.len(), grid.z.len());
+    let half_open = hand.opening / 2.0;
+    let eps = 1e-5;
+    let (y0, y1) = (grid.y[0], grid.y[ny - 1]);
+    let (z0, z1) = (grid.z[0], grid.z[nz - 1]);
+    let center = Vector::new(0.0, (y0 + y1) / 2.0, (z0 + z1) / 2.0);
+    let half = Vector::new(half_open, (y1 - y0) / 2.0 + eps, (z1 - z0) / 2.0 + eps);
+    let box_pose = *pose * Pose::from_translation(center);
+    // Per cell and pad: nearest travel and the outward normal (gripper frame).
+    let mut best = vec![(f32::INFINITY, Vector::ZERO); 2 * ny * nz];
+    crate::obb::triangles_near_box(object.trimesh(), &box_pose, half, |a, b, c| {
+        let (a, b, c) = (a + center, b + center, c + center);
+        // Most triangles near the pads cover no grid point: reject them first.
+        let (lo, hi) = (a.min(b).min(c), a.max(b).max(c));
+        let ys = PadGrid::range(&grid.y, lo.y, hi.y);
+        let zs = PadGrid::range(&grid.z, lo.z, hi.z);
+        if ys.is_empty() || zs.is_empty() {
+            return false;
+        }
+        // Twice the signed area of the projection on the pad plane (y, z).
+        let area = (b.y - a.y) * (c.z - a.z) - (c.y - a.y) * (b.z - a.z);
+        if area.abs() < 1e-12 {
+            return false;
+        }
+        let normal = (b - a).cross(c - a).normalize_or_zero();
+        for iz in zs {
+            let pz = grid.z[iz];
+            for iy in ys.clone() {
+                let py = grid.y[iy];
+                // Barycentric weights of (py, pz) in the projected triangle.
+                let wb = ((py - a.y) * (c.z - a.z) - (c.y - a.y) * (pz - a.z)) / area;
+                let wc = ((b.y - a.y) * (pz - a.z) - (py - a.y) * (b.z - a.z)) / area;
+                let wa = 1.0 - wb - wc;
+                let tol = -1e-6;
+                if wa < tol || wb < tol || wc < tol {
+                    continue;
+                }
+                let x = wa * a.x + wb * b.x + wc * c.x;
+                let cell = iz * ny + iy;
+                // The +x pad looks along -x, the -x pad along +x; normals face the pad.
+                for (k, t, out) in [
+                    (0usize, half_open - x, normal * normal.x.signum()),
+                    (1, x + half_open, normal * -normal.x.signum()),
+                ] {
+                    let slot = &mut best[k * ny * nz + cell];
+                    if (0.0..=hand.opening).contains(&t) && t < slot.0 {
+                        *slot = (t, out);
+                    }
+                }
+            }
+        }
+        false
+    });
+    for (k, side) in [1.0f32, -1.0].into_iter().enumerate() {
+        hits[k].clear();
+        for iz in 0..nz {
+            for iy in 0..ny {
+                let (t, n) = best[k * ny * nz + iz * ny + iy];
+                if t.is_finite() {
+                    let local = Vector::new(side * (half_open - t), grid.y[iy], grid.z[iz]);
+                    hits[k].push((t, pose.transform_point(local), pose.rotation * n));
+                }
+            }
+        }
+    }
+}
+
+/// Each pad's ray hits by casting every ray: cheaper than rasterising for a handful
+/// of rays (the 3 x 3 grids of the quality samples), and the reference in tests.
+fn hits_by_rays(
     object: &ObjectMesh,
     hand: &HandGeometry,
     pads: &[Vec<Vector>; 2],
     pose: &Pose,
-    tolerance: f32,
-    normal_mode: ContactNormal,
-) -> Option<Closing> {
+    hits: &mut [Vec<Hit>; 2],
+) {
     let mesh = object.trimesh();
-    let mut out: [Option<Contact>; 2] = [None, None];
-    let mut dist = [0.0f32; 2];
-    let mut hits: Vec<(f32, Vector, Vector)> = Vec::with_capacity(pads[0].len());
     for (k, side) in [1.0f32, -1.0].into_iter().enumerate() {
         let dir = pose.rotation * Vector::new(-side, 0.0, 0.0);
-        hits.clear();
+        hits[k].clear();
         for o in &pads[k] {
             let ray = Ray::new(pose.transform_point(*o), dir);
             if let Some(h) = mesh.cast_local_ray_and_get_normal(&ray, hand.opening, true) {
@@ -284,9 +393,51 @@ fn close(
                 } else {
                     h.normal
                 };
-                hits.push((h.time_of_impact, ray.point_at(h.time_of_impact), n));
+                hits[k].push((h.time_of_impact, ray.point_at(h.time_of_impact), n));
             }
         }
+    }
+}
+
+/// How a closing finds its hits.
+enum Pads<'a> {
+    /// The main grid, rasterised.
+    Raster(&'a PadGrid),
+    /// A few rays, cast one by one.
+    Rays(&'a [Vec<Vector>; 2]),
+}
+
+/// Closes the pads of the open gripper at `pose` to first contact on each side.
+fn close(
+    object: &ObjectMesh,
+    hand: &HandGeometry,
+    pads: Pads,
+    pose: &Pose,
+    tolerance: f32,
+    normal_mode: ContactNormal,
+) -> Option<Closing> {
+    let mut hits = [Vec::new(), Vec::new()];
+    match pads {
+        Pads::Raster(grid) => hits_by_raster(object, hand, grid, pose, &mut hits),
+        Pads::Rays(origins) => hits_by_rays(object, hand, origins, pose, &mut hits),
+    }
+    contacts_from_hits(hand, &hits, pose, tolerance, normal_mode)
+}
+
+/// Each pad's contact from its hits: the first hit, and the patch of hits within
+/// `tolerance` of it. `None` when a pad meets nothing.
+fn contacts_from_hits(
+    hand: &HandGeometry,
+    hits: &[Vec<Hit>; 2],
+    pose: &Pose,
+    tolerance: f32,
+    normal_mode: ContactNormal,
+) -> Option<Closing> {
+    let mut out: [Option<Contact>; 2] = [None, None];
+    let mut dist = [0.0f32; 2];
+    for (k, side) in [1.0f32, -1.0].into_iter().enumerate() {
+        let dir = pose.rotation * Vector::new(-side, 0.0, 0.0);
+        let hits = &hits[k];
         let first = hits.iter().map(|h| h.0).fold(f32::INFINITY, f32::min);
         if !first.is_finite() {
             return None;
@@ -362,7 +513,14 @@ pub fn analyze(
         return result;
     }
     let tol = cfg.contact_tolerance as f32;
-    let Some(closing) = close(object, hand, &hand.pads, &pose, tol, cfg.contact_normal) else {
+    let Some(closing) = close(
+        object,
+        hand,
+        Pads::Raster(&hand.grid),
+        &pose,
+        tol,
+        cfg.contact_normal,
+    ) else {
         return result;
     };
     // The object fills the opening (the pads' travels add up to less than twice the
@@ -427,7 +585,14 @@ pub fn analyze(
                     UnitQuaternion::from_scaled_axis(dr),
                 ) * Isometry3::from_parts(Translation3::from(-center), UnitQuaternion::identity());
             let p = convert::pose(&(grasp * local));
-            if let Some(c) = close(object, hand, &hand.coarse_pads, &p, tol, cfg.contact_normal) {
+            if let Some(c) = close(
+                object,
+                hand,
+                Pads::Rays(&hand.coarse_pads),
+                &p,
+                tol,
+                cfg.contact_normal,
+            ) {
                 let axis = (grasp * local).rotation * Vector3::x();
                 total += margin(antipodal_min_mu(&c.contacts[0], &c.contacts[1], &axis));
             }
@@ -450,4 +615,61 @@ fn cfg_pad_center(hand: &HandGeometry) -> f32 {
 /// The grasp centre (between the pads) of a grasp, object frame: handy for reports.
 pub fn grasp_center(gripper: &Gripper, grasp: &Isometry3<f64>) -> Point3<f64> {
     grasp * gripper.grasp_center()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use parry3d::math::Rotation;
+
+    /// Rasterised closing finds the same hits as casting every ray.
+    #[test]
+    fn raster_hits_match_ray_casts() {
+        let gripper = Gripper::franka_panda();
+        let hand = HandGeometry::new(&gripper, &AnalyticConfig::default());
+        let objects = [
+            ObjectMesh::sphere(Point3::new(0.0, 0.0, 0.09), 0.03, 16, 24).unwrap(),
+            ObjectMesh::cuboid(
+                Point3::new(0.005, 0.0, 0.1),
+                Vector3::new(0.02, 0.03, 0.015),
+            )
+            .unwrap(),
+        ];
+        let (mut a, mut b) = ([Vec::new(), Vec::new()], [Vec::new(), Vec::new()]);
+        let (mut compared, mut differ) = (0usize, 0usize);
+        for obj in &objects {
+            for i in 0..200 {
+                let f = i as f32;
+                let pose = Pose::from_parts(
+                    Vector::new((f * 0.37).sin(), (f * 0.61).cos(), (f * 0.23).sin()) * 0.01,
+                    Rotation::from_scaled_axis(
+                        Vector::new(f.sin(), (f * 1.3).cos(), (f * 0.7).sin()) * 0.3,
+                    ),
+                );
+                hits_by_raster(obj, &hand, &hand.grid, &pose, &mut a);
+                hits_by_rays(obj, &hand, &hand.pads, &pose, &mut b);
+                for k in 0..2 {
+                    compared += b[k].len().max(a[k].len());
+                    if a[k].len() != b[k].len() {
+                        differ += a[k].len().abs_diff(b[k].len());
+                        continue;
+                    }
+                    for (x, y) in a[k].iter().zip(&b[k]) {
+                        if (x.0 - y.0).abs() > 1e-4
+                            || (x.1 - y.1).length() > 1e-4
+                            || x.2.dot(y.2) < 0.999
+                        {
+                            differ += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(compared > 5000, "{compared}");
+        // Rays through a shared edge or vertex may go either way.
+        assert!(
+            differ * 500 < compared,
+            "{differ} of {compared} hits differ"
+        );
+    }
 }

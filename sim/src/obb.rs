@@ -22,6 +22,27 @@ pub fn box_hits_trimesh_with(
     half: Vector,
     mut narrow: impl FnMut(Vector, Vector, Vector) -> bool,
 ) -> bool {
+    traverse(mesh, pose, half, true, &mut narrow)
+}
+
+/// Visits the triangles in BVH leaves that overlap the box (no exact triangle test: for
+/// callers that test the triangles themselves), in the box frame, until `visit` says stop.
+pub fn triangles_near_box(
+    mesh: &TriMesh,
+    pose: &Pose,
+    half: Vector,
+    mut visit: impl FnMut(Vector, Vector, Vector) -> bool,
+) {
+    traverse(mesh, pose, half, false, &mut visit);
+}
+
+fn traverse(
+    mesh: &TriMesh,
+    pose: &Pose,
+    half: Vector,
+    exact: bool,
+    narrow: &mut dyn FnMut(Vector, Vector, Vector) -> bool,
+) -> bool {
     let c = pose.translation;
     let axes = [
         pose.rotation * Vector::X,
@@ -59,7 +80,7 @@ pub fn box_hits_trimesh_with(
                 )
             };
             let (a, b, tc) = (local(t.a), local(t.b), local(t.c));
-            if triangle_hits_box(a, b, tc, half) && narrow(a, b, tc) {
+            if (!exact || triangle_hits_box(a, b, tc, half)) && narrow(a, b, tc) {
                 hit = true;
                 return TraversalAction::EarlyExit;
             }
