@@ -168,6 +168,24 @@ pub async fn methods(db: &Db) -> Result<Vec<Method>, StoreError> {
     )
 }
 
+/// Register a method name if it is not yet known (idempotent), inside the caller's
+/// transaction: for producers that store sets under a name of their own, such as the
+/// `refine` job (`method = "refine"`).
+pub async fn ensure_method(
+    conn: &mut SqliteConnection,
+    name: &str,
+    description: &str,
+) -> Result<(), StoreError> {
+    sqlx::query(
+        "INSERT INTO methods (name, description) VALUES (?, ?) ON CONFLICT (name) DO NOTHING",
+    )
+    .bind(name)
+    .bind(description)
+    .execute(&mut *conn)
+    .await?;
+    Ok(())
+}
+
 /// The cone of a constraint, read inside the caller's transaction.
 async fn cone_of(conn: &mut SqliteConnection, constraint_id: i64) -> Result<Cone, StoreError> {
     let row: Option<(f64, f64, f64, f64)> = sqlx::query_as(
