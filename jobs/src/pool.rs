@@ -172,6 +172,7 @@ async fn dispatch(
     let slots = Arc::new(Semaphore::new(config.concurrency));
     let mut running = JoinSet::new();
     let mut last_reap: Option<Instant> = None;
+    let mut last_prune: Option<Instant> = None;
     tracing::info!(worker = %worker_id, concurrency = config.concurrency, "worker pool started");
     loop {
         if *stop.borrow() {
@@ -183,6 +184,15 @@ async fn dispatch(
                 tracing::warn!("reaping expired leases: {e}");
             }
             last_reap = Some(Instant::now());
+        }
+        let prune_every = queue.config().event_prune_interval;
+        if queue.config().event_retention.is_some()
+            && last_prune.is_none_or(|at| at.elapsed() >= prune_every)
+        {
+            if let Err(e) = queue.prune_events().await {
+                tracing::warn!("pruning old job events: {e}");
+            }
+            last_prune = Some(Instant::now());
         }
         let permit = tokio::select! {
             permit = slots.clone().acquire_owned() => match permit {

@@ -38,6 +38,11 @@ pub struct QueueConfig {
     pub progress_interval: Duration,
     /// How often subscribers' feed looks for events written by other processes.
     pub event_poll_interval: Duration,
+    /// Events of jobs that finished longer ago than this are deleted, all but each job's
+    /// terminal event (`None`: kept forever). See [`Queue::prune_events`].
+    pub event_retention: Option<Duration>,
+    /// How often a worker pool prunes old events.
+    pub event_prune_interval: Duration,
 }
 
 impl Default for QueueConfig {
@@ -51,6 +56,8 @@ impl Default for QueueConfig {
             cancel_poll_interval: Duration::from_millis(200),
             progress_interval: Duration::from_millis(250),
             event_poll_interval: Duration::from_millis(100),
+            event_retention: Some(Duration::from_secs(30 * 24 * 3600)),
+            event_prune_interval: Duration::from_secs(3600),
         }
     }
 }
@@ -60,6 +67,8 @@ pub const MAX_ATTEMPTS_LIMIT: u32 = 100;
 const MAX_PAGE: u32 = 500;
 const EVENT_BATCH: i64 = 1000;
 const BROADCAST_CAPACITY: usize = 4096;
+/// Events deleted per statement when pruning.
+const PRUNE_BATCH: i64 = 5000;
 
 /// One attempt's claim on a job: every update is conditioned on it.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -681,6 +690,41 @@ impl Queue {
             self.inner.wake_workers.notify_one();
         }
         Ok(touched)
+    }
+    /// Delete the events of jobs that finished more than `event_retention` ago, keeping
+    /// each job's terminal event (so its final status, result and error stay readable
+    /// over SSE). Runs in batches, so other writers are never held up for long. Returns
+    /// how many events were deleted; 0 when retention is off.
+    pub async fn prune_events(&self) -> Result<u64, JobError> {
+        let Some(retention) = self.inner.config.event_retention else {
+            return Ok(0);
+        };
+        let cutoff = now_ms().saturating_sub(duration_ms(retention));
+        let mut deleted = 0;
+        loop {
+            let done = sqlx::query(
+                "DELETE FROM job_events WHERE id IN ( \
+                   SELECT e.id FROM jobs j JOIN job_events e ON e.job_id = j.id \
+                   WHERE j.status IN ('succeeded', 'failed', 'cancelled', 'dead') \
+                     AND j.finished_at < ?1 \
+                     AND e.id < (SELECT max(t.id) FROM job_events t WHERE t.job_id = j.id \
+                                 AND t.kind IN ('succeeded', 'failed', 'cancelled', 'dead')) \
+                   LIMIT ?2)",
+            )
+            .bind(cutoff)
+            .bind(PRUNE_BATCH)
+            .execute(&self.inner.pool)
+            .await?
+            .rows_affected();
+            deleted += done;
+            if done < PRUNE_BATCH as u64 {
+                break;
+            }
+        }
+        if deleted > 0 {
+            tracing::info!(events = deleted, "pruned events of long-finished jobs");
+        }
+        Ok(deleted)
     }
 }
 

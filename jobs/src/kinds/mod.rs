@@ -2,15 +2,21 @@
 //! but the database; [`product_registry`] adds those that read objects' files.
 
 mod benchmark;
+mod dataset;
 mod evaluate;
 mod inputs;
+mod refine;
 mod sample;
 mod testing;
+mod train;
 
 pub use benchmark::{Benchmark, BenchmarkPayload};
+pub use dataset::{GenerateDataset, GenerateDatasetPayload};
 pub use evaluate::{Evaluate, EvaluatePayload};
+pub use refine::{Refine, RefineMode, RefinePayload};
 pub use sample::{ConeSpec, Sample, SamplePayload};
 pub use testing::{Noop, NoopPayload, Sleep, SleepPayload};
+pub use train::{Network, Train, TrainPayload};
 
 use std::path::Path;
 use std::sync::Arc;
@@ -38,7 +44,15 @@ pub fn product_registry(blobs: BlobStore) -> Registry {
 /// methods only).
 pub fn product_registry_with(blobs: BlobStore, weights_dir: Option<&Path>) -> Registry {
     let methods = Arc::new(Methods::standard(weights_dir));
+    // Datasets and trained weights live beside the blobs: `<data_dir>/{datasets,weights}`.
+    let data_dir = blobs.root().parent().unwrap_or(blobs.root()).to_path_buf();
     standard_registry()
+        .with(GenerateDataset::new(&data_dir))
+        .with(Train::new(&data_dir))
+        .with(Refine::new(
+            blobs.clone(),
+            weights_dir.map(Path::to_path_buf),
+        ))
         .with(Benchmark::for_blobs(&blobs, methods.clone()))
         .with(Evaluate::new(blobs.clone()))
         .with(Sample::new(blobs, methods))
