@@ -52,6 +52,21 @@ async fn wait_job(s: &TestServer, id: &str) -> Value {
     }
 }
 
+/// The text of an HTML fragment (tags dropped).
+fn strip_tags(html: &str) -> String {
+    let mut out = String::new();
+    let mut in_tag = false;
+    for c in html.chars() {
+        match c {
+            '<' => in_tag = true,
+            '>' => in_tag = false,
+            c if !in_tag => out.push(c),
+            _ => {}
+        }
+    }
+    out
+}
+
 fn csv_rows(text: &str) -> Vec<Vec<String>> {
     text.lines()
         .map(|l| l.split(',').map(str::to_string).collect())
@@ -186,6 +201,80 @@ async fn a_benchmark_job_lands_in_the_api_and_exports_as_csv() {
     assert_eq!(again["name"], "imported");
     assert_eq!(again["table"], summary["table"]);
     assert_eq!(again["per_object"], summary["per_object"]);
+
+    // The dashboards show the job's run with the stored numbers.
+    let page = |path: String| {
+        let s = &s;
+        async move {
+            let r = s
+                .client
+                .get(format!("{}{path}", s.base))
+                .bearer_auth(ADMIN_TOKEN)
+                .send()
+                .await
+                .unwrap();
+            assert_eq!(r.status(), StatusCode::OK, "{path}");
+            r.text().await.unwrap()
+        }
+    };
+    let html = page(format!("/dash/methods?run={run_id}")).await;
+    for t in table {
+        let attrs = format!(
+            r#"data-method="{}" data-alpha="{}""#,
+            t["method"].as_str().unwrap(),
+            t["alpha_deg"].as_f64().unwrap()
+        );
+        let at = html
+            .find(&attrs)
+            .unwrap_or_else(|| panic!("no cell {attrs}"));
+        let cell = &html[at..at + html[at..].find("</td>").unwrap()];
+        let shown = format!(
+            "{:.3} / {:.1}%",
+            t["auc"].as_f64().unwrap(),
+            t["kept_ratio"].as_f64().unwrap() * 100.0
+        );
+        let text = strip_tags(&cell[cell.find('>').unwrap() + 1..]);
+        assert_eq!(text.trim(), shown, "{attrs}");
+    }
+    assert!(html.contains(&format!(r#"<code data-testid="run-job">{job_id}</code>"#)));
+    assert!(html.contains(&format!(
+        r#"href="/api/v1/benchmark-runs/{run_id}/export.csv" data-testid="run-export""#
+    )));
+    let runs = page("/dash/runs".into()).await;
+    assert!(runs.contains(&format!(r#"title="{job_id}""#)));
+    assert!(runs.contains(r#"data-testid="bench-csv""#));
+    let listed = page(format!("/dash/runs/benchmarks.csv?project={project}")).await;
+    let listed = csv_rows(&listed);
+    assert_eq!(listed[0][..4], ["id", "name", "project", "job_id"]);
+    let job_row = listed
+        .iter()
+        .find(|r| r[0] == run_id.to_string())
+        .expect("the job's run in the CSV");
+    assert_eq!(job_row[3], job_id);
+    assert!(listed.iter().any(|r| r[0] == imported_id.to_string()));
+    // Side by side: the job's run and its import agree on every Table I cell.
+    let cmp = page(format!(
+        "/dash/runs/compare.csv?kind=benchmark&a={run_id}&b={imported_id}"
+    ))
+    .await;
+    let cmp = csv_rows(&cmp);
+    for t in table {
+        let label = format!(
+            "{} α = {}° (AUC / kept)",
+            t["method"].as_str().unwrap(),
+            t["alpha_deg"].as_f64().unwrap()
+        );
+        let row = cmp.iter().find(|r| r[0] == label).expect(&label);
+        let shown = format!(
+            "{:.3} / {:.1}%",
+            t["auc"].as_f64().unwrap(),
+            t["kept_ratio"].as_f64().unwrap() * 100.0
+        );
+        assert_eq!(
+            (row[1].as_str(), row[2].as_str(), row[3].as_str()),
+            (shown.as_str(), shown.as_str(), "false")
+        );
+    }
 
     // Bad input to the import is exit code 2 with a message.
     let out = Command::new(BIN)

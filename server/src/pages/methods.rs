@@ -690,6 +690,10 @@ pub struct RunSummary {
     pub config: String,
     pub objects: i64,
     pub partial: bool,
+    /// The benchmark job that produced the run (empty for imported runs).
+    pub job_id: String,
+    /// The whole run as CSV, one row per object, method, half-angle and sector.
+    pub export_csv: String,
 }
 
 fn choices<T: PartialEq>(
@@ -794,6 +798,8 @@ pub async fn page(
             config: serde_json::to_string(&r.config).unwrap_or_default(),
             objects: r.objects,
             partial: r.partial,
+            job_id: r.job_id.clone().unwrap_or_default(),
+            export_csv: format!("/api/v1/benchmark-runs/{}/export.csv", r.id),
         }),
         projects: choices(
             nav.projects

@@ -155,6 +155,36 @@ pub struct BenchView {
     pub methods: i64,
     pub objects: i64,
     pub config: String,
+    /// The benchmark job that produced it (`–` for imported runs).
+    pub job: String,
+    pub job_id: String,
+    pub partial: bool,
+    /// The whole run, one row per object, method, half-angle and sector.
+    pub export_csv: String,
+}
+
+impl From<&dashboards::BenchmarkRun> for BenchView {
+    fn from(r: &dashboards::BenchmarkRun) -> Self {
+        Self {
+            id: r.id,
+            name: r.name.clone(),
+            project: r.project.clone(),
+            author: r.author.clone().unwrap_or_else(|| "–".into()),
+            created: format::stamp(&r.created_at),
+            duration: format::duration(r.duration_s),
+            methods: r.methods,
+            objects: r.objects,
+            config: short(&r.config.to_string(), 160),
+            job: r
+                .job_id
+                .as_deref()
+                .map(|j| short(j, 13))
+                .unwrap_or_else(|| "–".into()),
+            job_id: r.job_id.clone().unwrap_or_default(),
+            partial: r.partial,
+            export_csv: format!("/api/v1/benchmark-runs/{}/export.csv", r.id),
+        }
+    }
 }
 
 #[derive(Template, WebTemplate)]
@@ -173,6 +203,7 @@ pub struct RunsPage {
     first_page: String,
     jobs_csv: String,
     sets_csv: String,
+    bench_csv: String,
 }
 
 struct RunsFilters {
@@ -250,27 +281,14 @@ pub async fn page(
         method: f.method.clone().unwrap_or_default(),
         jobs: jobs.items.iter().map(JobView::from).collect(),
         sets: sets.items.iter().map(SetView::from).collect(),
-        bench: bench
-            .items
-            .iter()
-            .map(|r| BenchView {
-                id: r.id,
-                name: r.name.clone(),
-                project: r.project.clone(),
-                author: r.author.clone().unwrap_or_else(|| "–".into()),
-                created: format::stamp(&r.created_at),
-                duration: format::duration(r.duration_s),
-                methods: r.methods,
-                objects: r.objects,
-                config: short(&r.config.to_string(), 160),
-            })
-            .collect(),
+        bench: bench.items.iter().map(BenchView::from).collect(),
         jobs_next: link("jobs_cursor", jobs.next_cursor),
         sets_next: link("sets_cursor", sets.next_cursor),
         bench_next: link("bench_cursor", bench.next_cursor),
         first_page: format!("/dash/runs?{}", query(&base_pairs(&f))),
         jobs_csv: format!("/dash/runs/jobs.csv?{}", query(&base_pairs(&f))),
         sets_csv: format!("/dash/runs/sets.csv?{}", query(&base_pairs(&f))),
+        bench_csv: format!("/dash/runs/benchmarks.csv?{}", query(&base_pairs(&f))),
         nav,
     })
 }
@@ -396,6 +414,58 @@ pub async fn sets_csv(
     ))
 }
 
+/// Every benchmark run matching the project filter, as CSV (walks the pages, capped).
+pub async fn benchmarks_csv(
+    State(state): State<AppState>,
+    PageUser(who): PageUser,
+    Query(q): Query<RunsQuery>,
+) -> PageResult<Response> {
+    let f = filters(&state, &who, &q).await?;
+    let mut csv = Csv::new(&[
+        "id",
+        "name",
+        "project",
+        "job_id",
+        "created_by",
+        "created_at",
+        "duration_s",
+        "partial",
+        "methods",
+        "objects",
+        "config",
+    ]);
+    let mut before = None;
+    for _ in 0..100 {
+        let page = capgrasp_store::PageRequest { before, limit: 500 };
+        let runs =
+            dashboards::list_benchmark_runs(&state.db, who.scope(), f.project, &page).await?;
+        for r in &runs.items {
+            csv.row([
+                r.id.to_string(),
+                r.name.clone(),
+                r.project.clone(),
+                r.job_id.clone().unwrap_or_default(),
+                r.author.clone().unwrap_or_default(),
+                r.created_at.clone(),
+                cell(r.duration_s),
+                r.partial.to_string(),
+                r.methods.to_string(),
+                r.objects.to_string(),
+                r.config.to_string(),
+            ]);
+        }
+        match runs.next_cursor.and_then(|c| c.parse().ok()) {
+            Some(c) => before = Some(c),
+            None => break,
+        }
+    }
+    Ok(download(
+        "text/csv; charset=utf-8",
+        "benchmark-runs.csv",
+        csv.finish(),
+    ))
+}
+
 // ---------------------------------------------------------------------------------
 // Side by side
 // ---------------------------------------------------------------------------------
@@ -423,6 +493,7 @@ pub struct ComparePage {
     title_b: String,
     rows: Vec<CompareRow>,
     plot: Option<String>,
+    csv: String,
 }
 
 fn row(label: &str, a: String, b: String) -> CompareRow {
@@ -441,22 +512,72 @@ async fn visible_set(state: &AppState, who: &Principal, id: i64) -> PageResult<S
     Ok(s)
 }
 
+/// Two runs side by side (the page and its CSV).
+struct Comparison {
+    title_a: String,
+    title_b: String,
+    rows: Vec<CompareRow>,
+    plot: Option<String>,
+}
+
 pub async fn compare(
     State(state): State<AppState>,
     PageUser(who): PageUser,
     Query(q): Query<CompareQuery>,
 ) -> PageResult<ComparePage> {
+    let c = comparison(&state, &who, &q).await?;
+    let nav = Nav::new(&state, &who, "runs").await?;
+    Ok(ComparePage {
+        nav,
+        title_a: c.title_a,
+        title_b: c.title_b,
+        rows: c.rows,
+        plot: c.plot,
+        csv: format!(
+            "/dash/runs/compare.csv?{}",
+            query(&[
+                ("kind", q.kind.clone()),
+                ("a", q.a.clone()),
+                ("b", q.b.clone())
+            ])
+        ),
+    })
+}
+
+/// The comparison table as CSV: `field, a, b, differs`.
+pub async fn compare_csv(
+    State(state): State<AppState>,
+    PageUser(who): PageUser,
+    Query(q): Query<CompareQuery>,
+) -> PageResult<Response> {
+    let c = comparison(&state, &who, &q).await?;
+    let mut csv = Csv::new(&["field", &c.title_a, &c.title_b, "differs"]);
+    for r in &c.rows {
+        csv.row([
+            r.label.clone(),
+            r.a.clone(),
+            r.b.clone(),
+            r.differs.to_string(),
+        ]);
+    }
+    Ok(download(
+        "text/csv; charset=utf-8",
+        "compare.csv",
+        csv.finish(),
+    ))
+}
+
+async fn comparison(state: &AppState, who: &Principal, q: &CompareQuery) -> PageResult<Comparison> {
     let (Some(a), Some(b)) = (opt_i64("a", &q.a)?, opt_i64("b", &q.b)?) else {
         return Err(PageError(ApiError::bad_request(
             "pick two runs to compare: a=ID and b=ID (choose them on the runs page)",
         )));
     };
-    let nav = Nav::new(&state, &who, "runs").await?;
     match q.kind.as_deref().map(str::trim) {
         None | Some("") | Some("sets") => {
             let (sa, sb) = (
-                visible_set(&state, &who, a).await?,
-                visible_set(&state, &who, b).await?,
+                visible_set(state, who, a).await?,
+                visible_set(state, who, b).await?,
             );
             let (va, vb) = (SetView::from(&sa), SetView::from(&sb));
             let mut rows = vec![
@@ -508,8 +629,7 @@ pub async fn compare(
                     id: "compare-plot".into(),
                 })
             });
-            Ok(ComparePage {
-                nav,
+            Ok(Comparison {
                 title_a: format!("grasp set #{}", sa.id),
                 title_b: format!("grasp set #{}", sb.id),
                 rows,
@@ -518,10 +638,10 @@ pub async fn compare(
         }
         Some("benchmark") => {
             let ra = dashboards::get_benchmark_run(&state.db, a).await?;
-            who.require(&state, ra.project_id, Role::Viewer, "benchmark run")
+            who.require(state, ra.project_id, Role::Viewer, "benchmark run")
                 .await?;
             let rb = dashboards::get_benchmark_run(&state.db, b).await?;
-            who.require(&state, rb.project_id, Role::Viewer, "benchmark run")
+            who.require(state, rb.project_id, Role::Viewer, "benchmark run")
                 .await?;
             let ma = dashboards::benchmark_metrics(&state.db, a, None, None).await?;
             let mb = dashboards::benchmark_metrics(&state.db, b, None, None).await?;
@@ -567,8 +687,7 @@ pub async fn compare(
                     pick(&mb),
                 ));
             }
-            Ok(ComparePage {
-                nav,
+            Ok(Comparison {
                 title_a: format!("benchmark #{} {}", ra.id, ra.name),
                 title_b: format!("benchmark #{} {}", rb.id, rb.name),
                 rows,
