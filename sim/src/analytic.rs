@@ -6,7 +6,9 @@ use capgrasp_models::Gripper;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use parry3d::math::{Pose, Vector};
 use parry3d::query::{PointQuery, Ray, RayCast};
-use parry3d::shape::{ConvexPolyhedron, Cuboid, TriMesh, Triangle};
+use parry3d::shape::{Cuboid, TriMesh};
+
+use crate::hand_mesh::ConvexPiece;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -88,7 +90,7 @@ impl AnalyticResult {
 pub struct HandGeometry {
     /// Each part's box (the broad phase) and, where the gripper has one, its exact
     /// convex piece in the box's frame.
-    parts: [(Part, Pose, Cuboid, Option<ConvexPolyhedron>); 3],
+    parts: [(Part, Pose, Cuboid, Option<ConvexPiece>); 3],
     /// Ray origins on the +x pad and the -x pad.
     pads: [Vec<Vector>; 2],
     grid: PadGrid,
@@ -134,7 +136,7 @@ impl HandGeometry {
                     frame.inverse_transform_point(*p + out * m as f32)
                 })
                 .collect();
-            ConvexPolyhedron::from_convex_hull(&moved)
+            ConvexPiece::hull(&moved)
         };
         let [palm_hull, fp_hull, fm_hull] = match pieces {
             Some(p) => [
@@ -186,21 +188,14 @@ fn part_collides(
     mesh: &TriMesh,
     pose: &Pose,
     cuboid: &Cuboid,
-    hull: Option<&ConvexPolyhedron>,
+    hull: Option<&ConvexPiece>,
     contained: bool,
 ) -> bool {
     let hit = match hull {
         None => crate::obb::box_hits_trimesh(mesh, pose, cuboid.half_extents),
+        // Triangles that touch the box: the exact test against the piece.
         Some(h) => crate::obb::box_hits_trimesh_with(mesh, pose, cuboid.half_extents, |a, b, c| {
-            // Triangles that touch the box: the exact test against the piece (GJK).
-            parry3d::query::intersection_test(
-                &Pose::IDENTITY,
-                &Triangle::new(a, b, c),
-                &Pose::IDENTITY,
-                h,
-            )
-            .map(|r| r.intersecting)
-            .unwrap_or(true)
+            h.intersects_triangle(a, b, c)
         }),
     };
     if hit {
@@ -215,7 +210,7 @@ fn part_collides(
         if let Some(v) = mesh.vertices().first() {
             let local = pose.inverse_transform_point(*v);
             let inside = match hull {
-                Some(h) => h.contains_local_point(local),
+                Some(h) => h.contains(local),
                 None => local.abs().cmplt(cuboid.half_extents).all(),
             };
             if inside {

@@ -106,6 +106,107 @@ pub fn pieces_for(gripper: &Gripper) -> Option<&'static HandPieces> {
     .then_some(p)
 }
 
+/// A convex piece as half-spaces, for exact tests against triangles (separating axes).
+/// parry's `ConvexPolyhedron` point and GJK queries reported points 2-3 mm outside
+/// this finger's hull as inside, so the tests are done here.
+#[derive(Clone, Debug)]
+pub struct ConvexPiece {
+    /// Outward unit normals and offsets: inside is `n . p <= d` for every plane.
+    planes: Vec<(Vector, f32)>,
+    vertices: Vec<Vector>,
+    /// Unit directions of the hull's edges (deduplicated).
+    edges: Vec<Vector>,
+}
+
+impl ConvexPiece {
+    /// The convex hull of `points`; `None` if they span no volume.
+    pub fn hull(points: &[Vector]) -> Option<Self> {
+        if points.len() < 4 {
+            return None;
+        }
+        let (vertices, triangles) = parry3d::transformation::convex_hull(points);
+        if triangles.len() < 4 {
+            return None;
+        }
+        let centroid = vertices.iter().copied().sum::<Vector>() / vertices.len() as f32;
+        let mut planes: Vec<(Vector, f32)> = Vec::new();
+        let mut edges: Vec<Vector> = Vec::new();
+        for t in &triangles {
+            let [a, b, c] = t.map(|i| vertices[i as usize]);
+            let mut n = (b - a).cross(c - a);
+            if n.length() < 1e-12 {
+                continue;
+            }
+            n = n.normalize();
+            // Orient outward whatever the winding.
+            if n.dot(centroid - a) > 0.0 {
+                n = -n;
+            }
+            if !planes.iter().any(|(m, _)| m.dot(n) > 0.99999) {
+                planes.push((n, n.dot(a)));
+            }
+            for e in [b - a, c - b, a - c] {
+                let e = e.normalize_or_zero();
+                if e != Vector::ZERO && !edges.iter().any(|f| f.dot(e).abs() > 0.99999) {
+                    edges.push(e);
+                }
+            }
+        }
+        // Each plane's offset is the hull's extent along it (a vertex may sit a hair
+        // beyond a merged near-coplanar face).
+        for (n, d) in &mut planes {
+            *d = vertices.iter().map(|v| n.dot(*v)).fold(*d, f32::max);
+        }
+        (planes.len() >= 4).then_some(Self {
+            planes,
+            vertices,
+            edges,
+        })
+    }
+
+    pub fn contains(&self, p: Vector) -> bool {
+        self.planes.iter().all(|(n, d)| n.dot(p) <= *d)
+    }
+
+    fn extent(&self, axis: Vector) -> (f32, f32) {
+        self.vertices
+            .iter()
+            .map(|v| axis.dot(*v))
+            .fold((f32::MAX, f32::MIN), |(lo, hi), x| (lo.min(x), hi.max(x)))
+    }
+
+    /// Whether the triangle touches the piece (separating-axis test).
+    pub fn intersects_triangle(&self, a: Vector, b: Vector, c: Vector) -> bool {
+        let separated = |axis: Vector, lo: f32, hi: f32| {
+            let (p, q, r) = (axis.dot(a), axis.dot(b), axis.dot(c));
+            p.min(q).min(r) > hi || p.max(q).max(r) < lo
+        };
+        if self.planes.iter().any(|(n, d)| separated(*n, f32::MIN, *d)) {
+            return false;
+        }
+        let normal = (b - a).cross(c - a);
+        if normal.length() > 1e-12 {
+            let (lo, hi) = self.extent(normal);
+            if separated(normal, lo, hi) {
+                return false;
+            }
+        }
+        for e in &self.edges {
+            for f in [b - a, c - b, a - c] {
+                let axis = e.cross(f);
+                if axis.length() < 1e-9 {
+                    continue;
+                }
+                let (lo, hi) = self.extent(axis);
+                if separated(axis, lo, hi) {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -126,6 +227,22 @@ mod tests {
             .map(|v| v.x)
             .fold(f32::MIN, f32::max);
         assert!(tip_outer < 0.058, "{tip_outer}");
+        // The convex piece agrees: a point 2 mm outside the tip is outside.
+        let piece = ConvexPiece::hull(&p.finger_plus).unwrap();
+        assert!(!piece.contains(Vector::new(0.058, 0.0, 0.108)));
+        assert!(piece.contains(Vector::new(0.05, 0.0, 0.1)));
+        assert!(piece.contains(Vector::new(0.06, 0.0, 0.07)));
+        let tri = |x: f32| {
+            (
+                Vector::new(x, -0.002, 0.106),
+                Vector::new(x, 0.002, 0.106),
+                Vector::new(x, 0.0, 0.111),
+            )
+        };
+        let (a, b, c) = tri(0.058);
+        assert!(!piece.intersects_triangle(a, b, c));
+        let (a, b, c) = tri(0.052);
+        assert!(piece.intersects_triangle(a, b, c));
         let mut other = g.clone();
         other.palm.half_extents[0] = 0.2;
         assert!(pieces_for(&other).is_none());

@@ -122,3 +122,61 @@ fn heavy_object_slips_at_low_grip_force() {
     let strong = evaluate(&obj, &[g], &cfg, &Silent).unwrap();
     assert!(strong[0].success, "{:?}", strong[0]);
 }
+
+#[test]
+fn object_filling_the_opening_needs_flat_contact_on_both_pads() {
+    // 77 mm across the pads, which travel 1.5 mm each (under the 4 mm clearance): a box
+    // face-on lies flat on both pads; the same box turned 45 degrees about the approach
+    // touches them with an edge.
+    let (v, t) =
+        capgrasp_sim::mesh::box_triangles(Point3::origin(), Vector3::new(0.0385, 0.02, 0.015));
+    let flat = ObjectMesh::new(v, t).unwrap();
+    let a = 0.0385 / 2f64.sqrt();
+    let (v, t) = capgrasp_sim::mesh::box_triangles(Point3::origin(), Vector3::new(a, a, 0.015));
+    let turn =
+        nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_4);
+    let edge = ObjectMesh::new(v.iter().map(|p| turn * p).collect(), t).unwrap();
+    let g = top_down(Vector3::zeros());
+    let cfg = config(Stage::Analytic);
+    let out = evaluate(&flat, &[g], &cfg, &Silent).unwrap();
+    assert_eq!(out[0].verdict, Verdict::ForceClosure, "{:?}", out[0]);
+    let out = evaluate(&edge, &[g], &cfg, &Silent).unwrap();
+    assert_eq!(out[0].verdict, Verdict::Collision, "{:?}", out[0]);
+    // Turning the exception off makes the flat box a collision too.
+    let mut strict = cfg.clone();
+    strict.analytic.filled_opening_min_patch = 2.0;
+    let out = evaluate(&flat, &[g], &strict, &Silent).unwrap();
+    assert_eq!(out[0].verdict, Verdict::Collision);
+}
+
+#[test]
+fn finger_tip_clears_what_the_finger_box_would_hit() {
+    use capgrasp_sim::analytic::{HandGeometry, collision};
+    // A small cube just outside the +x finger near its tip (hand frame x 0.058..0.064,
+    // z 0.106..0.112), where the finger box reaches x 0.066 but the real finger narrows
+    // to ~0.055: a collision for boxes, none for ACRONYM's collision mesh.
+    let center = Point3::new(0.061, 0.0, 0.109);
+    let cube = ObjectMesh::cuboid(center, Vector3::new(0.003, 0.003, 0.003)).unwrap();
+    let mut cfg = config(Stage::Analytic);
+    let at = parry3d::math::Pose::IDENTITY;
+    let mesh_hand = HandGeometry::new(&cfg.gripper, &cfg.analytic);
+    assert_eq!(collision(&cube, None, &mesh_hand, &at), None);
+    cfg.analytic.gripper_shape = capgrasp_sim::config::GripperShape::Boxes;
+    let box_hand = HandGeometry::new(&cfg.gripper, &cfg.analytic);
+    assert!(collision(&cube, None, &box_hand, &at).is_some());
+}
+
+#[test]
+fn box_is_held_with_either_object_shape() {
+    let obj = small_box();
+    let g = top_down(Vector3::zeros());
+    for shape in [
+        capgrasp_sim::config::ObjectShape::ConvexPieces,
+        capgrasp_sim::config::ObjectShape::LocalTrimesh,
+    ] {
+        let mut cfg = config(Stage::Both);
+        cfg.physics.object_shape = shape;
+        let out = evaluate(&obj, &[g], &cfg, &Silent).unwrap();
+        assert_eq!(out[0].verdict, Verdict::Held, "{shape:?}: {:?}", out[0]);
+    }
+}
