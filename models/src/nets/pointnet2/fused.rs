@@ -53,9 +53,17 @@ impl Dense {
     fn run(&self, x: &[f32], rows: usize, relu: bool, out: &mut Vec<f32>) {
         assert_eq!(x.len(), rows * self.input, "dense input size");
         assert_eq!(self.wt.len(), self.input * self.output, "dense weight size");
-        out.clear();
+        // Every element is overwritten below: resizing only, no zeroing pass.
         out.resize(rows * self.output, 0.0);
-        if rows > 0 && self.input > 0 {
+        // The bias goes in first and gemm adds x W^T to it (dst = 1 * dst + 1 * x W^T):
+        // one rounding of the same two terms as the graph's matmul-then-add.
+        match &self.bias {
+            Some(b) => out
+                .chunks_exact_mut(self.output)
+                .for_each(|r| r.copy_from_slice(b)),
+            None => out.fill(0.0),
+        }
+        if rows > 0 && self.input > 0 && self.output > 0 {
             // SAFETY: the pointers cover exactly rows x input (lhs), input x output (rhs)
             // and rows x output (dst) row-major f32 arrays, checked above; dst does not
             // alias the inputs (it is a distinct &mut Vec).
@@ -67,14 +75,14 @@ impl Dense {
                     out.as_mut_ptr(),
                     1,
                     self.output as isize,
-                    false,
+                    true,
                     x.as_ptr(),
                     1,
                     self.input as isize,
                     self.wt.as_ptr(),
                     1,
                     self.output as isize,
-                    0.0,
+                    1.0,
                     1.0,
                     false,
                     false,
@@ -83,17 +91,9 @@ impl Dense {
                 );
             }
         }
-        // Same order as the graph: matmul, then bias, then ReLU.
-        for row in out.chunks_exact_mut(self.output) {
-            if let Some(b) = &self.bias {
-                for (v, b) in row.iter_mut().zip(b) {
-                    *v += b;
-                }
-            }
-            if relu {
-                for v in row.iter_mut() {
-                    *v = v.max(0.0);
-                }
+        if relu {
+            for v in out.iter_mut() {
+                *v = v.max(0.0);
             }
         }
     }
@@ -155,32 +155,35 @@ where
             let g0 = t * per_tile;
             let ng = out_tile.len() / cout;
             let r = ng * rows;
-            sc.input.clear();
+            // `fill` writes every element of its rows: resizing only, no zeroing pass.
             sc.input.resize(r * cin, 0.0);
-            for (gi, buf) in sc.input.chunks_exact_mut(rows * cin).enumerate() {
+            for (gi, buf) in sc.input[..r * cin].chunks_exact_mut(rows * cin).enumerate() {
                 fill(g0 + gi, buf);
             }
             // Ping-pong between two buffers: each layer reads what the previous wrote.
+            // The last layer's ReLU is folded into the max-pool: max_rows(max(v, 0)) is
+            // max(max_rows(v), 0) exactly.
             let mut cur = std::mem::take(&mut sc.a);
             let mut next = std::mem::take(&mut sc.b);
             for (li, layer) in stack.layers.iter().enumerate() {
-                let relu = li + 1 < n_layers || stack.relu_last;
+                let relu = li + 1 < n_layers;
                 if li == 0 {
-                    layer.run(&sc.input, r, relu, &mut cur);
+                    layer.run(&sc.input[..r * cin], r, relu, &mut cur);
                 } else {
                     layer.run(&cur, r, relu, &mut next);
                     std::mem::swap(&mut cur, &mut next);
                 }
             }
-            let h: &[f32] = &cur;
+            let floor = if stack.relu_last {
+                0.0
+            } else {
+                f32::NEG_INFINITY
+            };
             for (gi, o) in out_tile.chunks_exact_mut(cout).enumerate() {
-                let block = &h[gi * rows * cout..(gi + 1) * rows * cout];
-                o.copy_from_slice(&block[..cout]);
-                for row in block.chunks_exact(cout).skip(1) {
+                o.fill(floor);
+                for row in cur[gi * rows * cout..(gi + 1) * rows * cout].chunks_exact(cout) {
                     for (m, v) in o.iter_mut().zip(row) {
-                        if *v > *m {
-                            *m = *v;
-                        }
+                        *m = m.max(*v);
                     }
                 }
             }
