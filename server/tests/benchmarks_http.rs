@@ -411,6 +411,52 @@ async fn runs_are_paged_scoped_to_projects_and_documented() {
     )
     .await;
 
+    // The activity log and the review queue download as CSV; outsiders get 404.
+    let dash = |token: &str, path: &str| {
+        s.client
+            .get(format!("{}{path}", s.base))
+            .bearer_auth(token)
+            .send()
+    };
+    let r = dash(&viewer, &format!("/dash/activity.csv?project={demo}"))
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::OK);
+    let log = r.text().await.unwrap();
+    assert!(log.starts_with("id,created_at,user,action,subject_type,subject_id,detail\n"));
+    for id in ids {
+        assert!(
+            log.lines()
+                .any(|l| l.contains(",benchmark_run.created,benchmark_run,")
+                    && l.contains(&format!(",benchmark_run,{id},"))),
+            "run {id} missing from {log}"
+        );
+    }
+    let r = dash(
+        &viewer,
+        &format!("/dash/review/queue.csv?project={demo}&state=unreviewed"),
+    )
+    .await
+    .unwrap();
+    assert_eq!(r.status(), StatusCode::OK);
+    assert!(
+        r.text()
+            .await
+            .unwrap()
+            .starts_with("id,review_state,review_reason,")
+    );
+    for path in [
+        format!("/dash/activity.csv?project={demo}"),
+        format!("/dash/review/queue.csv?project={demo}"),
+        format!(
+            "/dash/runs/compare.csv?kind=benchmark&a={}&b={}",
+            ids[0], ids[1]
+        ),
+    ] {
+        let r = dash(&outsider, &path).await.unwrap();
+        assert_eq!(r.status(), StatusCode::NOT_FOUND, "{path}");
+    }
+
     // The OpenAPI document lists the three operations.
     let spec = json_ok(s.client.get(s.url("/openapi.json")).send().await.unwrap()).await;
     for path in [

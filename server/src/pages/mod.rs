@@ -47,11 +47,13 @@ pub fn router() -> Router<AppState> {
         .route("/dash/runs/compare", get(runs::compare))
         .route("/dash/runs/compare.csv", get(runs::compare_csv))
         .route("/dash/review", get(review::queue))
+        .route("/dash/review/queue.csv", get(review::queue_csv))
         .route("/dash/review/sets/{id}", get(review::set_page))
         .route("/dash/review/sets/{id}/state", post(review::change_state))
         .route("/dash/review/sets/{id}/comment", post(review::comment))
         .route("/dash/review/annotations/{id}/vote", post(review::vote))
         .route("/dash/activity", get(review::activity))
+        .route("/dash/activity.csv", get(review::activity_csv))
 }
 
 async fn stylesheet() -> Response {

@@ -15,10 +15,10 @@ use capgrasp_store::reviews::{self, Verdict};
 use capgrasp_store::{Role, Scope};
 use serde::Deserialize;
 
-use super::format::{self, query};
+use super::format::{self, Csv, cell, query};
 use super::runs::{SetView, review_state_name};
 use super::{
-    Nav, PageError, PageResult, PageUser, check_csrf, checked_project, opt_i64, opt_str,
+    Nav, PageError, PageResult, PageUser, check_csrf, checked_project, download, opt_i64, opt_str,
     page_request,
 };
 use crate::app::AppState;
@@ -92,6 +92,7 @@ pub struct QueuePage {
     counts: Vec<StateCount>,
     sets: Vec<SetView>,
     next: Option<String>,
+    csv: String,
 }
 
 pub async fn queue(
@@ -145,7 +146,73 @@ pub async fn queue(
         counts,
         sets: sets.items.iter().map(SetView::from).collect(),
         next,
+        csv: format!(
+            "/dash/review/queue.csv?{}",
+            query(&[
+                ("project", project.map(|p| p.to_string())),
+                ("state", opt_str(&q.state)),
+            ])
+        ),
     })
+}
+
+/// The queue's sets (same filters, every page, capped) as CSV.
+pub async fn queue_csv(
+    State(state): State<AppState>,
+    PageUser(who): PageUser,
+    Query(q): Query<QueueQuery>,
+) -> PageResult<Response> {
+    let project = checked_project(&state, &who, opt_i64("project", &q.project)?).await?;
+    let review_state = opt_str(&q.state).map(|s| parse_state(&s)).transpose()?;
+    let filter = SetRunFilter {
+        project_id: project,
+        review_state,
+        ..SetRunFilter::default()
+    };
+    let mut csv = Csv::new(&[
+        "id",
+        "review_state",
+        "review_reason",
+        "project",
+        "object",
+        "method",
+        "alpha_deg",
+        "grasps",
+        "kept_ratio",
+        "success_rate",
+        "created_by",
+        "created_at",
+    ]);
+    let mut before = None;
+    for _ in 0..100 {
+        let page = capgrasp_store::PageRequest { before, limit: 500 };
+        let sets = dashboards::list_set_runs(&state.db, who.scope(), &filter, &page).await?;
+        for s in &sets.items {
+            csv.row([
+                s.id.to_string(),
+                review_state_name(s.review_state).into(),
+                s.review_reason.clone().unwrap_or_default(),
+                s.project.clone(),
+                s.object.clone(),
+                s.method.clone(),
+                cell(s.alpha_deg),
+                s.grasp_count.to_string(),
+                cell(s.kept_ratio()),
+                cell(s.success_rate()),
+                s.author.clone().unwrap_or_default(),
+                s.created_at.clone(),
+            ]);
+        }
+        match sets.next_cursor.and_then(|c| c.parse().ok()) {
+            Some(c) => before = Some(c),
+            None => break,
+        }
+    }
+    Ok(download(
+        "text/csv; charset=utf-8",
+        "review-queue.csv",
+        csv.finish(),
+    ))
 }
 
 // ---------------------------------------------------------------------------------
@@ -443,6 +510,7 @@ pub struct ActivityPage {
     project: String,
     entries: Vec<ActivityView>,
     next: Option<String>,
+    csv: String,
 }
 
 pub async fn activity(
@@ -495,8 +563,60 @@ pub async fn activity(
     };
     Ok(ActivityPage {
         project: project.map(|p| p.to_string()).unwrap_or_default(),
+        csv: format!(
+            "/dash/activity.csv?{}",
+            query(&[("project", project.map(|p| p.to_string()))])
+        ),
         nav,
         entries,
         next,
     })
+}
+
+/// A project's whole activity log (newest first, capped) as CSV.
+pub async fn activity_csv(
+    State(state): State<AppState>,
+    PageUser(who): PageUser,
+    Query(q): Query<ActivityQuery>,
+) -> PageResult<Response> {
+    let Some(project) = opt_i64("project", &q.project)? else {
+        return Err(PageError(ApiError::bad_request(
+            "name the project: project=ID",
+        )));
+    };
+    checked_project(&state, &who, Some(project)).await?;
+    let mut csv = Csv::new(&[
+        "id",
+        "created_at",
+        "user",
+        "action",
+        "subject_type",
+        "subject_id",
+        "detail",
+    ]);
+    let mut before = None;
+    for _ in 0..100 {
+        let page = capgrasp_store::PageRequest { before, limit: 500 };
+        let log = activity::list(&state.db, project, &page).await?;
+        for a in &log.items {
+            csv.row([
+                a.id.to_string(),
+                a.created_at.clone(),
+                a.username.clone().unwrap_or_default(),
+                a.action.clone(),
+                a.subject_type.clone(),
+                a.subject_id.map(|v| v.to_string()).unwrap_or_default(),
+                a.detail.to_string(),
+            ]);
+        }
+        match log.next_cursor.and_then(|c| c.parse().ok()) {
+            Some(c) => before = Some(c),
+            None => break,
+        }
+    }
+    Ok(download(
+        "text/csv; charset=utf-8",
+        &format!("activity-project-{project}.csv"),
+        csv.finish(),
+    ))
 }
