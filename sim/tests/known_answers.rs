@@ -180,3 +180,24 @@ fn box_is_held_with_either_object_shape() {
         assert_eq!(out[0].verdict, Verdict::Held, "{shape:?}: {:?}", out[0]);
     }
 }
+
+#[test]
+fn table_under_the_object_blocks_low_grasps_only() {
+    use capgrasp_sim::Environment;
+    use capgrasp_sim::evaluate::evaluate_in;
+    // The small box stands on a table (top face at z = -0.025).
+    let obj = small_box();
+    let table = Environment::table(-0.025, 0.3).unwrap();
+    let high = top_down(Vector3::zeros());
+    let low = top_down(Vector3::new(0.0, 0.0, -0.015));
+    let out = evaluate_in(
+        &obj,
+        Some(&table),
+        &[high, low],
+        &config(Stage::Both),
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(out[0].verdict, Verdict::Held, "{:?}", out[0]);
+    assert_eq!(out[1].verdict, Verdict::Collision, "{:?}", out[1]);
+}
