@@ -254,6 +254,13 @@ impl JobKind for Benchmark {
         // Read back through the same function `capgrasp bench import` uses, so a job's
         // run and an imported folder register identically. The project is the job's.
         let mut run = dashboards::run_from_results_folder(&out, 0, &p.run_name(&config))?;
+        if run.metrics.is_empty() {
+            return Err(JobFailure::permanent(format!(
+                "no held-out object has successful ground-truth grasps in the chosen sectors, \
+                 so there is no AUC to register (the units are kept in {})",
+                out.display()
+            )));
+        }
         if let Value::Object(c) = &mut run.config {
             c.insert("dataset".into(), json!(p.dataset));
             c.insert("cloud".into(), json!(p.cloud));
