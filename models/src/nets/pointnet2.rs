@@ -296,6 +296,11 @@ struct LevelIndices {
     features: Option<Vec<u32>>,
     /// (M * K * S) flag: the grouped point is a prefix point (level 0 with a prefix).
     flag: Option<Vec<f32>>,
+    /// (M * K), only when every sample has the same cloud and grouping: the group is an
+    /// object centroid's ball with only object points, down to level 0. Such a group has
+    /// the same input in every sample (when no per-sample features are broadcast), so
+    /// the fused path computes it once per batch instead of once per sample.
+    object_only: Option<Vec<bool>>,
     shape: (usize, usize),
     radius: f32,
 }
@@ -334,7 +339,11 @@ impl BatchGrouping {
             ));
         }
         let p0 = q + config.num_points;
+        let one_object = samples.iter().all(|s| {
+            std::ptr::eq(s.grouping, samples[0].grouping) && std::ptr::eq(s.cloud, samples[0].cloud)
+        });
         let mut levels = Vec::new();
+        let mut prev_object_only: Vec<bool> = Vec::new();
         // Per sample: level-0 cloud indices of the previous level's object points.
         let mut prev_obj: Vec<Vec<u32>> = vec![(0..config.num_points as u32).collect(); m];
         for (li, l) in config.levels.iter().enumerate() {
@@ -347,6 +356,7 @@ impl BatchGrouping {
             let mut feat = Vec::with_capacity(if li > 0 { m * k * s_n } else { 0 });
             let mut flag = Vec::with_capacity(if li == 0 && q > 0 { m * k * s_n } else { 0 });
             let mut next_obj = Vec::with_capacity(m);
+            let mut object_only = Vec::with_capacity(if one_object { m * k } else { 0 });
             let mut group: Vec<u32> = Vec::with_capacity(s_n);
             for (si, s) in samples.iter().enumerate() {
                 let obj = &prev_obj[si];
@@ -393,6 +403,16 @@ impl BatchGrouping {
                     }
                     let first = group[0];
                     group.resize(s_n, first);
+                    if one_object {
+                        let prev_row = si * prev_p;
+                        object_only.push(
+                            c >= q
+                                && group.iter().all(|&g| {
+                                    g as usize >= q
+                                        && (li == 0 || prev_object_only[prev_row + g as usize])
+                                }),
+                        );
+                    }
                     ctr.push(base + centre0);
                     for &g in &group {
                         pts.push(base + to_level0(g));
@@ -411,10 +431,12 @@ impl BatchGrouping {
                 centres: ctr,
                 features: (li > 0).then_some(feat),
                 flag: (li == 0 && q > 0).then_some(flag),
+                object_only: one_object.then(|| object_only.clone()),
                 shape: (k, s_n),
                 radius: l.radius,
             });
             prev_obj = next_obj;
+            prev_object_only = object_only;
         }
         let last = q + prev_obj[0].len();
         let mut global = Vec::with_capacity(m * last);
@@ -775,6 +797,14 @@ mod tests {
             })
             .collect();
         let g = BatchGrouping::new(config, &samples, &dev).unwrap();
+        if let Some(level) = g.levels.first() {
+            // One shared cloud: the fused path shares object-only groups across samples;
+            // the comparison must cover both kinds of group.
+            let only = level.object_only.as_ref().expect("one cloud, one grouping");
+            if prefix > 0 {
+                assert!(only.iter().any(|&b| b) && only.iter().any(|&b| !b));
+            }
+        }
         let clouds = BatchGrouping::clouds_tensor(&vec![&cloud[..]; m], &dev).unwrap();
         let pre = points_tensor(&prefixes, &dev).unwrap();
         let pos = g.positions(Some(&pre), &clouds).unwrap();
@@ -842,6 +872,32 @@ mod tests {
     fn fused_matches_graph_at_the_shipped_size() {
         compare(&PointNet2Config::small(), 0, 6, 16);
         compare(&PointNet2Config::small(), 5, 0, 17);
+    }
+
+    #[test]
+    fn groups_are_shared_only_within_one_cloud() {
+        let config = tiny_config(true, true);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let a = random_points(&mut rng, config.num_points, 0.05);
+        let b = random_points(&mut rng, config.num_points, 0.05);
+        let (ga, gb) = (
+            ObjectGrouping::new(&config, &a).unwrap(),
+            ObjectGrouping::new(&config, &b).unwrap(),
+        );
+        let sample = |grouping, cloud| GroupingSample {
+            grouping,
+            cloud,
+            prefix: &[],
+        };
+        let two = [sample(&ga, &a[..]), sample(&gb, &b[..])];
+        let g = BatchGrouping::new(&config, &two, &Device::Cpu).unwrap();
+        assert!(g.levels.iter().all(|l| l.object_only.is_none()));
+        let same = [sample(&ga, &a[..]), sample(&ga, &a[..])];
+        let g = BatchGrouping::new(&config, &same, &Device::Cpu).unwrap();
+        // Without a prefix every object group is object-only.
+        for l in &g.levels {
+            assert!(l.object_only.as_ref().unwrap().iter().all(|&b| b));
+        }
     }
 
     #[test]

@@ -193,6 +193,55 @@ where
     out
 }
 
+/// [`pooled`] over the (m x k) groups of a level where `object_only[group]` marks groups
+/// whose input is the same in every sample: each such centroid is computed once (from
+/// the first sample where it is object-only) and copied, the others per sample.
+fn pooled_deduplicated<F>(
+    stack: &Stack,
+    m: usize,
+    k: usize,
+    rows: usize,
+    object_only: &[bool],
+    fill: F,
+) -> Vec<f32>
+where
+    F: Fn(usize, &mut [f32]) + Sync,
+{
+    let cout = stack.output();
+    let mut shared_slot = vec![usize::MAX; k];
+    let mut shared_groups = Vec::new();
+    let mut own_groups = Vec::new();
+    for (gi, &same) in object_only.iter().enumerate().take(m * k) {
+        if same {
+            let c = gi % k;
+            if shared_slot[c] == usize::MAX {
+                shared_slot[c] = shared_groups.len();
+                shared_groups.push(gi);
+            }
+        } else {
+            own_groups.push(gi);
+        }
+    }
+    let shared = pooled(stack, shared_groups.len(), rows, |i, buf| {
+        fill(shared_groups[i], buf)
+    });
+    let own = pooled(stack, own_groups.len(), rows, |i, buf| {
+        fill(own_groups[i], buf)
+    });
+    let mut out = vec![0f32; m * k * cout];
+    let mut own_rows = own.chunks_exact(cout);
+    for (gi, o) in out.chunks_exact_mut(cout).enumerate() {
+        let src = if object_only[gi] {
+            let slot = shared_slot[gi % k];
+            &shared[slot * cout..(slot + 1) * cout]
+        } else {
+            own_rows.next().expect("one computed row per own group")
+        };
+        o.copy_from_slice(src);
+    }
+    out
+}
+
 fn shape_error(what: &str, expected: usize, got: usize) -> candle_core::Error {
     candle_core::Error::Msg(format!(
         "fused backbone: {what}: expected {expected}, got {got}"
@@ -247,7 +296,7 @@ pub(super) fn forward(
         }
         let inv_r = (1.0 / idx.radius as f64) as f32;
         let prev_feats = prev.as_ref().map(|(v, c)| (&v[..], *c));
-        let out = pooled(&stack, m * k, s, |gi, buf| {
+        let fill = |gi: usize, buf: &mut [f32]| {
             let c = idx.centres[gi] as usize * 3;
             let centre = &pos[c..c + 3];
             let sample = gi / k;
@@ -269,7 +318,12 @@ pub(super) fn forward(
                     row[o..].copy_from_slice(&pf[r..r + pc]);
                 }
             }
-        });
+        };
+        let out = match idx.object_only.as_deref() {
+            // Broadcast per-sample features make every group differ.
+            Some(object_only) if fw == 0 => pooled_deduplicated(&stack, m, k, s, object_only, fill),
+            _ => pooled(&stack, m * k, s, fill),
+        };
         prev = Some((out, stack.output()));
     }
 
