@@ -286,3 +286,49 @@ fn binned_sampling_honours_the_counts_and_scoring_sorts_and_counts_the_cone() {
             .is_err()
     );
 }
+
+#[test]
+fn a_binned_sampler_learns_to_follow_its_bin() {
+    // Four approach directions, each at the centre of its own 8 x 4 bin (pitch -22.5,
+    // yaw 22.5 + k 90 degrees: bins 12, 14, 8, 10).
+    use capgrasp_models::conditioning::direction_at;
+    let dirs: Vec<Vector3<f64>> = [22.5f64, 112.5, -157.5, -67.5]
+        .iter()
+        .map(|y| direction_at(y.to_radians(), (-22.5f64).to_radians()))
+        .collect();
+    let expected: Vec<usize> = dirs.iter().map(|d| BINS.bin_of(d)).collect();
+    assert_eq!(expected, vec![12, 14, 8, 10]);
+    let mut set = box_set(1);
+    let object = &mut set.objects[0];
+    object.grasps.clear();
+    object.success.clear();
+    for d in &dirs {
+        for k in 0..4 {
+            object
+                .grasps
+                .push(grasp_towards(*d, Vector3::zeros(), k as f64 * 0.8));
+            object.success.push(true);
+        }
+    }
+    let mut cfg = overfit_config(Conditioning::Bins(BINS));
+    cfg.training.epochs = 200;
+    cfg.training.samples_per_epoch = 16;
+    let dir = tempfile::tempdir().unwrap();
+    train_sampler(&set, &cfg, dir.path(), false, &Silent).unwrap();
+    let dev = Device::Cpu;
+    let cvae = weights::load_cvae(dir.path(), &dev).unwrap();
+    let (disc, _) = build_discriminator(&tiny_discriminator(), &dev).unwrap();
+    let s = Sampler::new(cvae, disc, dev);
+    let cloud = &set.objects[0].views[0].cloud;
+    let mut near = 0;
+    for (d, &bin) in dirs.iter().zip(&expected) {
+        let grasps = s.sample_in_bins(cloud, &[(bin, 10)], 5, &Silent).unwrap();
+        near += grasps
+            .iter()
+            .filter(|g| g.approach().angle(d).to_degrees() < 30.0)
+            .count();
+    }
+    // A sampler that ignores its bin puts at most 10 of the 40 near the asked direction
+    // (all near one of the four, or spread over them); 400 steps learn the bins.
+    assert!(near >= 20, "{near} of 40 grasps near their bin's direction");
+}
