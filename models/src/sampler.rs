@@ -371,6 +371,38 @@ impl Sampler {
         )
     }
 
+    /// Discriminator success probabilities of `grasps` (in the frame of `cloud`), in
+    /// input order, judged in the approach space of `cone` as [`Sampler::sample`] judges
+    /// its own: for measuring the discriminator on labelled grasps.
+    pub fn scores_in_cone(
+        &self,
+        cloud: &[Point3<f32>],
+        cone: &Cone,
+        grasps: &[Grasp],
+    ) -> Result<Vec<f32>, ModelError> {
+        if let Some(i) = grasps.iter().position(|g| !g.is_finite()) {
+            return Err(ModelError::BadInput(format!("grasp {i} is not finite")));
+        }
+        let space = ApproachSpace::for_cone(cone);
+        let disc_cloud = PreparedCloud::new(&self.discriminator.config().backbone, cloud)?;
+        let disc_points = disc_cloud.in_approach_space(&space);
+        let scorer = GraspScorer {
+            discriminator: &self.discriminator,
+            cloud: &disc_points,
+            grouping: &disc_cloud.grouping,
+            device: &self.device,
+        };
+        let approach: Vec<Grasp> = grasps
+            .iter()
+            .map(|g| disc_cloud.grasp_to_approach(&space, g))
+            .collect();
+        let mut out = Vec::with_capacity(grasps.len());
+        for chunk in approach.chunks(CHUNK) {
+            out.extend(scorer.scores(chunk)?);
+        }
+        Ok(out)
+    }
+
     /// Decode one grasp per condition row on the centred `points` (grouped as `cloud`),
     /// in chunks; z ~ N(0, I) drawn from one seeded stream.
     fn decode_rows(

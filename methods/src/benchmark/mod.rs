@@ -10,6 +10,7 @@
 
 pub mod aggregate;
 pub mod config;
+pub mod discriminator;
 pub mod error;
 pub mod object;
 pub mod record;
@@ -17,6 +18,7 @@ pub mod runner;
 
 pub use aggregate::{CurveSummary, MethodAlphaRow, ObjectMethodRow, Summary, aggregate};
 pub use config::{BenchConfig, DEFAULT_ALPHAS_DEG, DEFAULT_GRASPS_PER_SECTOR, unit_seed};
+pub use discriminator::{DiscriminatorReport, discriminator_auc};
 pub use error::BenchError;
 pub use object::{BenchObject, CloudSource, SURFACE_POINTS, load_held_out};
 pub use record::{GraspOutcome, ResultsDir, UnitKey, UnitRecord};
