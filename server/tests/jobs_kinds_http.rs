@@ -87,6 +87,21 @@ async fn generate_a_dataset_then_train_on_it() {
     let s = TestServer::start().await;
     let project = s.demo_project().await;
 
+    // Data-making kinds need a project admin: an annotator is refused with 403.
+    let annotator = s.user("anna", Some((project, "annotator"))).await;
+    for kind in ["generate-dataset", "train", "benchmark"] {
+        let r = s
+            .post(
+                &annotator,
+                "/jobs",
+                &json!({"kind": kind, "project_id": project}),
+            )
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), StatusCode::FORBIDDEN, "{kind}");
+    }
+
     let detail = refused(
         &s,
         json!({"kind": "generate-dataset", "project_id": project, "name": "../up", "recipe": tiny_recipe()}),

@@ -56,12 +56,23 @@ async fn project_of_payload(
     super::default_project(state, who, Role::Annotator).await
 }
 
+/// Kinds that spend the server's CPU for long or write to its data folder (datasets,
+/// weights, benchmark results shared by every project) need a project admin; the
+/// others an annotator.
+fn role_to_enqueue(kind: &str) -> Role {
+    match kind {
+        "train" | "generate-dataset" | "benchmark" => Role::Admin,
+        _ => Role::Annotator,
+    }
+}
+
 /// Enqueue a job: `{"kind": "sample", "object_id": 1, "constraint": {...}, "method":
 /// "capgrasp-cr", "n": 200}`; every field but `kind` is the kind's payload, validated
 /// before anything is stored (422 when it does not fit).
 #[utoipa::path(post, path = "/api/v1/jobs", tag = "jobs",
     request_body(content = Object, description = "`kind` plus the kind's payload fields"),
     responses((status = 202, description = "the queued job"),
+        (status = 403, body = crate::error::Problem, description = "`train`, `generate-dataset` and `benchmark` need a project admin"),
         (status = 422, body = crate::error::Problem)))]
 pub async fn enqueue(
     State(state): State<AppState>,
@@ -96,7 +107,7 @@ pub async fn enqueue(
         Some(p) => p,
         None => project_of_payload(&state, &who, &payload).await?,
     };
-    who.require(&state, project_id, Role::Annotator, "project")
+    who.require(&state, project_id, role_to_enqueue(&kind), "project")
         .await?;
     let job = NewJob::new(kind, payload)
         .priority(priority)
