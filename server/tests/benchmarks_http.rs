@@ -276,6 +276,27 @@ async fn a_benchmark_job_lands_in_the_api_and_exports_as_csv() {
         );
     }
 
+    // ...and its page plots both runs' curves at the smallest shared alpha, AUC in the legend.
+    let html = page(format!(
+        "/dash/runs/compare?kind=benchmark&a={run_id}&b={imported_id}"
+    ))
+    .await;
+    let first = table
+        .iter()
+        .min_by(|x, y| {
+            x["alpha_deg"]
+                .as_f64()
+                .unwrap()
+                .total_cmp(&y["alpha_deg"].as_f64().unwrap())
+        })
+        .unwrap();
+    let auc = format!("{:.3}", first["auc"].as_f64().unwrap());
+    assert!(html.contains("compare-plot"), "no plot");
+    for (tag, id) in [("A", run_id), ("B", imported_id)] {
+        let legend = format!("{tag} #{id} antipodal (AUC {auc})");
+        assert!(html.contains(&legend), "no legend {legend}");
+    }
+
     // Bad input to the import is exit code 2 with a message.
     let out = Command::new(BIN)
         .args(["bench", "import"])

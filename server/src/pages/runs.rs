@@ -687,15 +687,75 @@ async fn comparison(state: &AppState, who: &Principal, q: &CompareQuery) -> Page
                     pick(&mb),
                 ));
             }
+            let plot = benchmark_curves(&ra, &ma, &rb, &mb).map(|c| plots::render(&c));
             Ok(Comparison {
                 title_a: format!("benchmark #{} {}", ra.id, ra.name),
                 title_b: format!("benchmark #{} {}", rb.id, rb.name),
                 rows,
-                plot: None,
+                plot,
             })
         }
         Some(other) => Err(PageError(ApiError::bad_request(format!(
             "kind must be sets or benchmark, got {other:?}"
         )))),
     }
+}
+
+/// Both runs' success-over-coverage curves at the smallest half-angle they share, one
+/// series per run and method with its AUC in the legend.
+fn benchmark_curves(
+    ra: &dashboards::BenchmarkRun,
+    ma: &[dashboards::MetricRow],
+    rb: &dashboards::BenchmarkRun,
+    mb: &[dashboards::MetricRow],
+) -> Option<Chart> {
+    let mut shared: Vec<f64> = ma
+        .iter()
+        .map(|m| m.alpha_deg)
+        .filter(|a| mb.iter().any(|m| m.alpha_deg == *a))
+        .collect();
+    shared.sort_by(f64::total_cmp);
+    let alpha = *shared.first()?;
+    let mut series = Vec::new();
+    for (tag, run, metrics) in [("A", ra, ma), ("B", rb, mb)] {
+        for m in metrics
+            .iter()
+            .filter(|m| m.alpha_deg == alpha && !m.curve.is_empty())
+        {
+            series.push(Series {
+                label: format!(
+                    "{tag} #{} {} (AUC {})",
+                    run.id,
+                    m.method,
+                    format::num3(m.auc)
+                ),
+                points: m.curve.clone(),
+                point_titles: Vec::new(),
+            });
+        }
+    }
+    if series.is_empty() {
+        return None;
+    }
+    let xmax = series
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p[0]))
+        .fold(0.0f64, f64::max);
+    Some(Chart {
+        title: format!("Success over coverage, α = {}", degrees(alpha)),
+        x_label: "coverage (fraction of ground-truth grasps)".into(),
+        y_label: "success rate (fraction)".into(),
+        x_range: Some((
+            0.0,
+            if xmax > 0.0 {
+                (xmax * 1.05).min(1.0)
+            } else {
+                1.0
+            },
+        )),
+        y_range: Some((0.0, 1.0)),
+        kind: ChartKind::Line,
+        series,
+        id: "compare-plot".into(),
+    })
 }
