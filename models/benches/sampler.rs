@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use candle_core::{Device, Tensor};
 use capgrasp_models::conditioning::PreparedCloud;
 use capgrasp_models::conditioning::control_points_f32;
-use capgrasp_models::nets::pointnet2::{inference_mode, points_tensor};
+use capgrasp_models::nets::pointnet2::points_tensor;
 use capgrasp_models::nets::{
     BatchGrouping, CvaeConfig, DiscriminatorConfig, GroupingSample, PointNet2,
 };
@@ -82,7 +82,9 @@ impl ForwardCase<'_> {
     }
 
     fn fused(&self) -> Tensor {
-        inference_mode(|| self.graph())
+        self.net
+            .forward_fused(&self.grouping, &self.positions, self.features.as_ref())
+            .unwrap()
     }
 }
 
@@ -188,7 +190,32 @@ fn bench(c: &mut Criterion) {
         features: None,
         flops: 200.0 * dc.backbone.flops_per_sample(0, 6),
     };
-    for (name, case) in [("decoder", &decoder_case), ("discriminator", &disc_case)] {
+    // The same discriminator batch with a separate copy of the cloud per sample: nothing
+    // is shared across samples, so this is the fused path's raw arithmetic rate (with one
+    // shared cloud, object-only groups are computed once, and the rate counted in nominal
+    // FLOPs can exceed the peak).
+    let copies: Vec<Vec<Point3<f32>>> = (0..200).map(|_| pts.clone()).collect();
+    let unshared: Vec<GroupingSample<'_>> = prefixes
+        .iter()
+        .zip(&copies)
+        .map(|(p, c)| GroupingSample {
+            grouping: &prepared.grouping,
+            cloud: c,
+            prefix: p,
+        })
+        .collect();
+    let unshared_case = ForwardCase {
+        net: &disc_net,
+        grouping: BatchGrouping::new(&dc.backbone, &unshared, &dev).unwrap(),
+        positions: disc_case.positions.clone(),
+        features: None,
+        flops: disc_case.flops,
+    };
+    for (name, case) in [
+        ("decoder", &decoder_case),
+        ("discriminator", &disc_case),
+        ("discriminator_unshared", &unshared_case),
+    ] {
         let graph = time(|| drop(black_box(case.graph())), 5);
         let fused = time(|| drop(black_box(case.fused())), 10);
         let diff = (case.graph() - case.fused())

@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 use crate::conditioning::{control_points_f32, orthonormal_pair};
 use crate::error::ModelError;
 use crate::geometry::{Cone, Grasp, PANDA_CONTROL_POINTS};
-use crate::nets::pointnet2::{inference_mode, points_tensor};
+use crate::nets::pointnet2::points_tensor;
 use crate::nets::{BatchGrouping, Discriminator, GroupingSample, ObjectGrouping};
 use crate::task::Task;
 
@@ -96,9 +96,11 @@ impl GraspScorer<'_> {
         }
         let (g, cloud, prefix) = self.batch(grasps)?;
         let pre = points_tensor(&prefix, self.device)?;
-        let positions = g.positions(Some(&pre), &cloud)?;
         // No gradients needed: the fused backbone path.
-        let logits = inference_mode(|| self.discriminator.forward(&g, &positions))?;
+        let g = g.for_inference();
+        let logits = self
+            .discriminator
+            .forward(&g, &g.positions(Some(&pre), &cloud)?)?;
         Ok(sigmoid(&logits)?.to_vec1()?)
     }
 

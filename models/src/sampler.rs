@@ -22,7 +22,6 @@ use crate::conditioning::{PreparedCloud, grasps_from_tensors};
 use crate::error::ModelError;
 use crate::geometry::{ApproachSpace, Cone, Grasp};
 use crate::nets::cvae::Conditioning;
-use crate::nets::pointnet2::inference_mode;
 use crate::nets::{BatchGrouping, Cvae, Discriminator, GroupingSample};
 use crate::refine::{GraspScorer, RefineConfig, gradient_ascent, metropolis_hastings};
 use crate::task::Task;
@@ -428,7 +427,9 @@ impl Sampler {
                     prefix: &[],
                 })
                 .collect();
-            let g = BatchGrouping::new(&self.cvae.config().backbone, &samples, &self.device)?;
+            // Sampling needs no gradients: the fused backbone path.
+            let g = BatchGrouping::new(&self.cvae.config().backbone, &samples, &self.device)?
+                .for_inference();
             let np = points.len();
             let clouds = BatchGrouping::clouds_tensor(&[points], &self.device)?
                 .broadcast_as((m, np, 3))?
@@ -440,9 +441,7 @@ impl Sampler {
             let c = self
                 .cvae
                 .condition_tensor(&rows[done..done + m], &self.device)?;
-            let positions = g.positions(None, &clouds)?;
-            // Sampling needs no gradients: the fused backbone path.
-            let d = inference_mode(|| self.cvae.decode(&g, &positions, &z, &c))?;
+            let d = self.cvae.decode(&g, &g.positions(None, &clouds)?, &z, &c)?;
             out.extend(grasps_from_tensors(&d.quaternion, &d.translation)?);
             done += m;
         }

@@ -21,29 +21,6 @@ use crate::error::ModelError;
 
 mod fused;
 
-thread_local! {
-    static INFERENCE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-/// Runs `f` with the backbones in inference mode: on this thread, [`PointNet2::forward`]
-/// takes the fused path ([`PointNet2::forward_fused`]), which gives the same outputs
-/// several times faster but records no autograd graph, so nothing inside may need
-/// gradients through a backbone. Training and gradient refinement never use it.
-pub fn inference_mode<T>(f: impl FnOnce() -> T) -> T {
-    struct Restore(bool);
-    impl Drop for Restore {
-        fn drop(&mut self) {
-            INFERENCE.with(|c| c.set(self.0));
-        }
-    }
-    let _restore = Restore(INFERENCE.with(|c| c.replace(true)));
-    f()
-}
-
-fn in_inference_mode() -> bool {
-    INFERENCE.with(|c| c.get())
-}
-
 /// One set-abstraction level.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SetAbstractionConfig {
@@ -317,6 +294,8 @@ pub struct BatchGrouping {
     global: Vec<u32>,
     global_points: usize,
     device: Device,
+    /// Set by [`BatchGrouping::for_inference`].
+    inference: bool,
 }
 
 impl BatchGrouping {
@@ -453,11 +432,23 @@ impl BatchGrouping {
             global,
             global_points: last,
             device: device.clone(),
+            inference: false,
         })
     }
 
     pub fn batch(&self) -> usize {
         self.batch
+    }
+
+    /// Marks the batch as inference-only: [`PointNet2::forward`] over it takes the fused
+    /// path ([`PointNet2::forward_fused`]), several times faster with the same outputs,
+    /// but recording no autograd graph, so no gradient flows through the backbone.
+    /// Sampling and scoring use it; training and gradient refinement must not. The mark
+    /// travels with the batch (not with a thread), so work that rayon interleaves on the
+    /// same thread is unaffected.
+    pub fn for_inference(mut self) -> Self {
+        self.inference = true;
+        self
     }
 
     /// The (M, P0, 3) positions tensor this grouping expects: prefix points first
@@ -602,7 +593,7 @@ impl PointNet2 {
         positions: &Tensor,
         sample_features: Option<&Tensor>,
     ) -> candle_core::Result<Tensor> {
-        if in_inference_mode() {
+        if g.inference {
             return self.forward_fused(g, positions, sample_features);
         }
         let m = g.batch;
@@ -825,12 +816,13 @@ mod tests {
             .unwrap()
             .to_vec2()
             .unwrap();
-        let moded: Vec<Vec<f32>> = inference_mode(|| net.forward(&g, &pos, f.as_ref()))
+        let g = g.for_inference();
+        let marked: Vec<Vec<f32>> = net
+            .forward(&g, &pos, f.as_ref())
             .unwrap()
             .to_vec2()
             .unwrap();
-        assert_eq!(fused, moded, "inference mode dispatches to the fused path");
-        assert!(!in_inference_mode(), "inference mode is restored");
+        assert_eq!(fused, marked, "an inference batch takes the fused path");
         assert_eq!(graph.len(), m);
         let mut spread = 0f32;
         for (a, b) in graph.iter().zip(&fused) {
