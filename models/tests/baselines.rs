@@ -311,7 +311,7 @@ fn a_binned_sampler_learns_to_follow_its_bin() {
         }
     }
     let mut cfg = overfit_config(Conditioning::Bins(BINS));
-    cfg.training.epochs = 200;
+    cfg.training.epochs = 250;
     cfg.training.samples_per_epoch = 16;
     let dir = tempfile::tempdir().unwrap();
     train_sampler(&set, &cfg, dir.path(), false, &Silent).unwrap();
@@ -328,7 +328,8 @@ fn a_binned_sampler_learns_to_follow_its_bin() {
             .filter(|g| g.approach().angle(d).to_degrees() < 30.0)
             .count();
     }
-    // A sampler that ignores its bin puts at most 10 of the 40 near the asked direction
-    // (all near one of the four, or spread over them); 400 steps learn the bins.
-    assert!(near >= 20, "{near} of 40 grasps near their bin's direction");
+    // The same seed for every bin: a sampler that ignores its bin returns the same 10
+    // grasps four times, at most 10 of the 40 near the asked directions (which are 90
+    // degrees apart). 500 steps learn most of the bins (20 to 40 of 40 in 13 runs).
+    assert!(near >= 16, "{near} of 40 grasps near their bin's direction");
 }
