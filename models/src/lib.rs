@@ -9,6 +9,7 @@ pub mod conditioning;
 pub mod error;
 pub mod geometry;
 pub mod gripper;
+pub mod init;
 pub mod loss;
 pub mod metrics;
 pub mod nets;

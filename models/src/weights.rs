@@ -5,7 +5,9 @@
 use std::path::{Path, PathBuf};
 
 use candle_core::{DType, Device};
-use candle_nn::{VarBuilder, VarMap};
+use candle_nn::VarMap;
+
+use crate::init::seeded_var_builder;
 use serde::de::DeserializeOwned;
 
 use crate::error::ModelError;
@@ -58,18 +60,39 @@ pub fn save_varmap(varmap: &VarMap, path: &Path) -> Result<(), ModelError> {
     std::fs::rename(&tmp, path).map_err(|e| ModelError::io(path, e))
 }
 
+/// A fresh CVAE with parameters drawn from seed 0 (see [`build_cvae_seeded`]).
 pub fn build_cvae(config: &CvaeConfig, device: &Device) -> Result<(Cvae, VarMap), ModelError> {
+    build_cvae_seeded(config, device, 0)
+}
+
+/// A fresh CVAE whose initial parameters depend only on `seed` (training uses its
+/// config's seed, so a rerun starts from the same weights).
+pub fn build_cvae_seeded(
+    config: &CvaeConfig,
+    device: &Device,
+    seed: u64,
+) -> Result<(Cvae, VarMap), ModelError> {
     let varmap = VarMap::new();
-    let vb = VarBuilder::from_varmap(&varmap, DType::F32, device);
+    let vb = seeded_var_builder(&varmap, seed, DType::F32, device);
     Ok((Cvae::new(config, vb)?, varmap))
 }
 
+/// A fresh discriminator with parameters drawn from seed 0.
 pub fn build_discriminator(
     config: &DiscriminatorConfig,
     device: &Device,
 ) -> Result<(Discriminator, VarMap), ModelError> {
+    build_discriminator_seeded(config, device, 0)
+}
+
+/// A fresh discriminator whose initial parameters depend only on `seed`.
+pub fn build_discriminator_seeded(
+    config: &DiscriminatorConfig,
+    device: &Device,
+    seed: u64,
+) -> Result<(Discriminator, VarMap), ModelError> {
     let varmap = VarMap::new();
-    let vb = VarBuilder::from_varmap(&varmap, DType::F32, device);
+    let vb = seeded_var_builder(&varmap, seed, DType::F32, device);
     Ok((Discriminator::new(config, vb)?, varmap))
 }
 

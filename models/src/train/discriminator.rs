@@ -27,7 +27,7 @@ use crate::nets::pointnet2::points_tensor;
 use crate::nets::{BatchGrouping, Discriminator, DiscriminatorConfig, GroupingSample};
 use crate::task::Task;
 use crate::training_set::TrainingSet;
-use crate::weights::{self, build_discriminator};
+use crate::weights::{self, build_discriminator_seeded};
 
 /// Labels grasps of `set.objects[object]` (object frame) by simulation: true = success.
 pub trait GraspLabeler: Sync {
@@ -227,7 +227,7 @@ pub fn train_discriminator(
     let val_views = prepare_views(set, &val_idx, &config.model.backbone, task)?;
 
     let dev = cpu();
-    let (net, mut varmap) = build_discriminator(&config.model, &dev)?;
+    let (net, mut varmap) = build_discriminator_seeded(&config.model, &dev, tc.seed)?;
     let cfg_json =
         serde_json::to_value(config).map_err(|e| ModelError::BadConfig(e.to_string()))?;
     let ckpt = Checkpoint {

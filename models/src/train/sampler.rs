@@ -24,7 +24,7 @@ use crate::nets::cvae::Conditioning;
 use crate::nets::{BatchGrouping, Cvae, CvaeConfig, GroupingSample};
 use crate::task::Task;
 use crate::training_set::TrainingSet;
-use crate::weights::{self, build_cvae};
+use crate::weights::{self, build_cvae_seeded};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -168,7 +168,7 @@ pub fn train_sampler(
     let val_views = prepare_views(set, &val_idx, &config.model.backbone, task)?;
 
     let dev = cpu();
-    let (net, mut varmap) = build_cvae(&config.model, &dev)?;
+    let (net, mut varmap) = build_cvae_seeded(&config.model, &dev, tc.seed)?;
     let cfg_json =
         serde_json::to_value(config).map_err(|e| ModelError::BadConfig(e.to_string()))?;
     let ckpt = Checkpoint {
