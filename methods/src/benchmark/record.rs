@@ -44,7 +44,8 @@ pub struct UnitRecord {
     /// Of those, how many some generated grasp covers.
     pub covered: usize,
     /// The fraction of its samples in the cone, as the method reports it (methods that
-    /// filter report the fraction before filtering); `None` when it returned nothing.
+    /// filter report the fraction before filtering, also when they kept nothing);
+    /// `None` when the method reported none.
     pub kept_ratio: Option<f64>,
     pub success_rate: Option<f64>,
     /// Area under this unit's success-over-coverage curve; `None` without ground truth.

@@ -272,7 +272,9 @@ fn run_unit(
         successes,
         ground_truth: truth.len(),
         covered: covered.len(),
-        kept_ratio: (grasps > 0).then_some(sampled.kept_ratio),
+        // A filtering method that kept nothing still reports its (zero) in-cone
+        // fraction: dropping it would make small cones look better than they are.
+        kept_ratio: sampled.kept_ratio.is_finite().then_some(sampled.kept_ratio),
         success_rate: (grasps > 0).then(|| successes as f64 / grasps as f64),
         auc: (!truth.is_empty()).then_some(curve.auc),
         sample_ms,

@@ -63,8 +63,9 @@ pub struct RunArgs {
     /// `surface` (points over the whole mesh).
     #[arg(long, default_value = "view")]
     pub cloud: CloudSource,
-    /// Weights folder of the CAPGrasp sampler (for the capgrasp-* methods).
-    #[arg(long, env = "CAPGRASP_WEIGHTS")]
+    /// Weights folder of the learned methods (default: $CAPGRASP_WEIGHTS, else the
+    /// shipped weights).
+    #[arg(long)]
     pub weights: Option<PathBuf>,
 }
 
@@ -109,7 +110,11 @@ fn run_benchmark(args: RunArgs) -> Result<Report, CliError> {
         .dataset
         .clone()
         .ok_or_else(|| CliError::bad_input("--dataset is required"))?;
-    let registry = Registry::standard(args.weights.as_deref());
+    let weights = args
+        .weights
+        .clone()
+        .unwrap_or_else(capgrasp_models::weights::default_weights_dir);
+    let registry = Registry::standard(Some(&weights));
     let methods = if args.methods.is_empty() {
         registry.names().iter().map(|m| m.to_string()).collect()
     } else {
@@ -172,6 +177,7 @@ fn json(r: &RunReport, args: &RunArgs, out: &std::path::Path) -> serde_json::Val
             "auc": row.auc,
             "kept_ratio": row.kept_ratio,
             "success_rate": row.success_rate,
+            "top10_success_rate": row.top_k_success_rate,
             "grasps": row.grasps,
             "units": row.units,
             "ground_truth": row.ground_truth,
@@ -264,6 +270,19 @@ fn human(r: &RunReport, out: &std::path::Path) -> String {
                     pct(row.and_then(|r| r.success_rate)),
                     row.map_or(0, |r| r.grasps)
                 )
+            );
+        }
+        let _ = writeln!(s, "{line}");
+    }
+    let _ = writeln!(s, "\nsuccess rate of each unit's 10 best-scored grasps");
+    let _ = writeln!(s, "{header}");
+    for m in &c.methods {
+        let mut line = format!("{m:<18}");
+        for &a in &c.alphas_deg {
+            let _ = write!(
+                line,
+                "{:>17}",
+                pct(cell(m, a).and_then(|r| r.top_k_success_rate))
             );
         }
         let _ = writeln!(s, "{line}");
