@@ -22,12 +22,11 @@ use capgrasp_models::task::Task;
 use capgrasp_sim::Stage;
 use capgrasp_store::dashboards::{self, NewBenchmarkRun};
 
+use super::dataset::{check_name, datasets_dir};
 use crate::context::JobContext;
 use crate::kind::{CommitContext, JobFailure, JobKind};
 use crate::record::JobId;
 
-/// Where datasets live inside the server's data folder (`<data_dir>/datasets/<name>`).
-pub const DATASETS_DIR: &str = "datasets";
 /// Where benchmark jobs keep their results (`<data_dir>/benchmarks/<job id>`).
 pub const BENCHMARKS_DIR: &str = "benchmarks";
 /// The most characters of a run's name.
@@ -57,7 +56,7 @@ impl Benchmark {
     /// `<data_dir>/datasets/<name>` for a valid name (no path separators, no `..`).
     pub fn dataset_dir(&self, name: &str) -> Result<PathBuf, String> {
         check_dataset_name(name)?;
-        Ok(self.data_dir.join(DATASETS_DIR).join(name))
+        Ok(datasets_dir(&self.data_dir).join(name))
     }
 
     /// `<data_dir>/benchmarks/<job id>`.
@@ -67,7 +66,7 @@ impl Benchmark {
 
     /// The datasets present (a folder with a `manifest.json`), sorted.
     pub fn available_datasets(&self) -> Vec<String> {
-        let mut names: Vec<String> = std::fs::read_dir(self.data_dir.join(DATASETS_DIR))
+        let mut names: Vec<String> = std::fs::read_dir(datasets_dir(&self.data_dir))
             .into_iter()
             .flatten()
             .filter_map(|e| e.ok())
@@ -83,17 +82,7 @@ impl Benchmark {
 /// Dataset names are `[a-z0-9_-]{1,64}`, so a payload can never point outside the
 /// datasets folder.
 pub fn check_dataset_name(name: &str) -> Result<(), String> {
-    let ok = (1..=64).contains(&name.len())
-        && name
-            .bytes()
-            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_' || b == b'-');
-    if ok {
-        Ok(())
-    } else {
-        Err(format!(
-            "dataset {name:?} is not a dataset name: use 1-64 characters of a-z, 0-9, _ and -"
-        ))
-    }
+    check_name("dataset name", name)
 }
 
 fn default_alphas() -> Vec<f64> {

@@ -33,7 +33,7 @@ pub(crate) fn check_name(what: &str, name: &str) -> Result<(), String> {
         Ok(())
     } else {
         Err(format!(
-            "{what} {name:?} must be 1 to {MAX_NAME_LEN} characters of a-z, 0-9, '_' and '-'"
+            "{name:?} is not a {what}: use 1 to {MAX_NAME_LEN} characters of a-z, 0-9, '_' and '-'"
         ))
     }
 }

@@ -263,8 +263,8 @@ impl JobKind for Train {
     }
 
     fn validate(&self, p: &TrainPayload) -> Result<(), String> {
-        check_name("dataset", &p.dataset)?;
-        check_name("out", &p.out)?;
+        check_name("dataset name", &p.dataset)?;
+        check_name("weights name (out)", &p.out)?;
         Config::parse(p.network, p.config.as_ref())?;
         let data = datasets_dir(&self.data_dir).join(&p.dataset);
         if !data.join("manifest.json").is_file() {
