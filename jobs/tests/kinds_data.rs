@@ -504,6 +504,27 @@ async fn generate_train_and_refine_end_to_end() {
             );
         }
     }
+    // Sets sampled by a learned method record which weights made them.
+    let object_id = grasp_sets::get_grasp_set(w.queue.pool(), parent)
+        .await
+        .unwrap()
+        .object_id;
+    let job = w
+        .queue
+        .enqueue(NewJob::new(
+            "sample",
+            json!({"object_id": object_id, "constraint": {"axis": [0.0, 0.0, 1.0], "half_angle_deg": 30.0}, "method": "capgrasp-nr", "n": 4}),
+        ))
+        .await
+        .unwrap();
+    let done = wait_terminal(&w.queue, job.id, Duration::from_secs(60)).await;
+    assert_eq!(done.status, JobStatus::Succeeded, "{done:#?}");
+    let id = done.result.unwrap()["grasp_set_id"].as_i64().unwrap();
+    let set = grasp_sets::get_grasp_set(w.queue.pool(), id).await.unwrap();
+    let fingerprint = set.params["weights"].as_str().unwrap().to_string();
+    assert_eq!(fingerprint.len(), 12, "{fingerprint}");
+    assert!(fingerprint.bytes().all(|b| b.is_ascii_hexdigit()));
+
     // A set that does not exist fails in the worker, permanently and clearly.
     let job = w
         .queue

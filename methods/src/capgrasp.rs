@@ -33,6 +33,10 @@ impl Method for CapGrasp {
         variant_name(self.refine)
     }
 
+    fn weights(&self) -> Option<String> {
+        Some(self.sampler.fingerprint.clone()).filter(|f| !f.is_empty())
+    }
+
     fn summary(&self) -> &'static str {
         match self.refine {
             RefineMode::None => "CAPGrasp CVAE in the approach space, no refinement",

@@ -71,6 +71,10 @@ impl Method for GoNetDiscrete {
         NAME
     }
 
+    fn weights(&self) -> Option<String> {
+        Some(self.sampler.fingerprint.clone()).filter(|f| !f.is_empty())
+    }
+
     fn summary(&self) -> &'static str {
         "GoNet-style CVAE conditioned on discrete yaw/pitch approach bins; a cone is served by the bins it overlaps"
     }

@@ -76,6 +76,10 @@ impl Method for GraspNetFilter {
         }
     }
 
+    fn weights(&self) -> Option<String> {
+        Some(self.sampler.fingerprint.clone()).filter(|f| !f.is_empty())
+    }
+
     fn summary(&self) -> &'static str {
         match self.refine {
             RefineMode::Unconstrained => {

@@ -99,6 +99,13 @@ pub trait Method: Send + Sync {
     fn name(&self) -> &'static str;
     /// One line for people choosing a method.
     fn summary(&self) -> &'static str;
+    /// Which weights a learned method runs ([`Sampler::fingerprint`]), recorded with its
+    /// results; `None` for methods without weights.
+    ///
+    /// [`Sampler::fingerprint`]: capgrasp_models::sampler::Sampler::fingerprint
+    fn weights(&self) -> Option<String> {
+        None
+    }
     /// Grasps sorted by score (best first), in the object's frame.
     fn sample(
         &self,

@@ -84,6 +84,25 @@ pub struct Sampler {
     pub refine: RefineConfig,
     /// The largest alpha seen in training (radians); wider cones condition on it.
     pub alpha_max: f64,
+    /// Which weights these are: the first 12 hex digits of the SHA-256 of the CVAE's and
+    /// the discriminator's safetensors files, so stored results name their weights.
+    /// Empty for networks built in memory.
+    pub fingerprint: String,
+}
+
+/// First 12 hex digits of the SHA-256 over the files' bytes, in order.
+fn fingerprint_of(files: &[std::path::PathBuf]) -> Result<String, ModelError> {
+    use sha2::{Digest, Sha256};
+    let mut hasher = Sha256::new();
+    for f in files {
+        hasher.update(std::fs::read(f).map_err(|e| ModelError::io(f, e))?);
+    }
+    Ok(hasher
+        .finalize()
+        .iter()
+        .take(6)
+        .map(|b| format!("{b:02x}"))
+        .collect())
 }
 
 impl Sampler {
@@ -94,6 +113,7 @@ impl Sampler {
             device,
             refine: RefineConfig::default(),
             alpha_max: std::f64::consts::FRAC_PI_2,
+            fingerprint: String::new(),
         }
     }
 
@@ -103,6 +123,10 @@ impl Sampler {
         let cvae = weights::load_cvae(dir, &device)?;
         let disc = weights::load_discriminator(dir, &device)?;
         let mut s = Self::new(cvae, disc, device);
+        s.fingerprint = fingerprint_of(&[
+            dir.join(weights::SAMPLER_WEIGHTS),
+            dir.join(weights::DISCRIMINATOR_WEIGHTS),
+        ])?;
         if let Ok(text) = std::fs::read_to_string(dir.join(weights::SAMPLER_CONFIG))
             && let Ok(v) = serde_json::from_str::<serde_json::Value>(&text)
             && let Some(a) = v
@@ -267,7 +291,12 @@ impl Sampler {
         let device = Device::Cpu;
         let cvae = weights::load_cvae(sampler_dir, &device)?;
         let disc = weights::load_discriminator(discriminator_dir, &device)?;
-        Ok(Self::new(cvae, disc, device))
+        let mut s = Self::new(cvae, disc, device);
+        s.fingerprint = fingerprint_of(&[
+            sampler_dir.join(weights::SAMPLER_WEIGHTS),
+            discriminator_dir.join(weights::DISCRIMINATOR_WEIGHTS),
+        ])?;
+        Ok(s)
     }
 
     fn require(&self, want: Conditioning) -> Result<(), ModelError> {

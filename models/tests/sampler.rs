@@ -178,3 +178,23 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn loaded_weights_carry_a_fingerprint_of_their_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let in_memory = save_random_weights(dir.path());
+    assert_eq!(in_memory.fingerprint, "");
+    let a = Sampler::load(dir.path()).unwrap().fingerprint;
+    assert_eq!(a.len(), 12);
+    assert!(a.bytes().all(|b| b.is_ascii_hexdigit()));
+    assert_eq!(Sampler::load(dir.path()).unwrap().fingerprint, a);
+    // Other discriminator weights: another fingerprint.
+    let (_, vm) = capgrasp_models::weights::build_discriminator_seeded(
+        &tiny_discriminator(),
+        &Device::Cpu,
+        9,
+    )
+    .unwrap();
+    weights::save_varmap(&vm, &dir.path().join(weights::DISCRIMINATOR_WEIGHTS)).unwrap();
+    assert_ne!(Sampler::load(dir.path()).unwrap().fingerprint, a);
+}

@@ -254,6 +254,18 @@ impl JobKind for Benchmark {
             c.insert("dataset".into(), json!(p.dataset));
             c.insert("cloud".into(), json!(p.cloud));
             c.insert("objects_requested".into(), json!(p.objects));
+            // Which weights each learned method ran (the runs page shows it).
+            let weights: serde_json::Map<String, Value> = config
+                .methods
+                .iter()
+                .filter_map(|m| {
+                    let w = self.methods.get(m).ok()?.weights()?;
+                    Some((m.clone(), json!(w)))
+                })
+                .collect();
+            if !weights.is_empty() {
+                c.insert("weights".into(), Value::Object(weights));
+            }
         }
         Ok(BenchmarkOutput {
             run,

@@ -184,6 +184,7 @@ impl JobKind for Sample {
                 "cone": { "axis": [cone.axis().x, cone.axis().y, cone.axis().z], "half_angle_deg": cone.half_angle_deg() },
                 "kept_ratio": output.kept_ratio,
                 "elapsed_ms": output.elapsed_ms,
+                "weights": method.weights(),
             }),
             grasps,
         })

@@ -59,7 +59,7 @@ fn short(s: &str, n: usize) -> String {
 fn weights_of(payload: &serde_json::Value) -> Option<String> {
     ["weights", "checkpoint", "model", "weights_path"]
         .iter()
-        .find_map(|k| payload.get(*k))
+        .find_map(|k| payload.get(*k).filter(|v| !v.is_null()))
         .map(|v| v.as_str().map_or_else(|| v.to_string(), str::to_string))
 }
 
