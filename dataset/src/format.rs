@@ -123,6 +123,18 @@ fn quat_from(c: &[f64]) -> Option<UnitQuaternion<f64>> {
 }
 
 impl ObjectData {
+    /// The object's parts as one triangle soup in metres (f64, as the simulator takes
+    /// it): what the simulator grasps when it labels, relabels or benchmarks.
+    pub fn merged_parts(&self) -> (Vec<Point3<f64>>, Vec<[u32; 3]>) {
+        let (mut vertices, mut triangles) = (Vec::new(), Vec::new());
+        for part in &self.parts {
+            let base = vertices.len() as u32;
+            vertices.extend(part.vertices.iter().map(|v| v.cast::<f64>()));
+            triangles.extend(part.triangles.iter().map(|t| t.map(|i| i + base)));
+        }
+        (vertices, triangles)
+    }
+
     pub fn to_npz(&self) -> Npz {
         let mut z = Npz::default();
         let mut verts = Vec::new();

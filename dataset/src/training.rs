@@ -60,13 +60,7 @@ pub fn load_training_set_with_labeler(
             .iter()
             .find(|e| e.name == obj.name)
             .ok_or_else(|| DatasetError::BadInput(format!("object {} vanished", obj.name)))?;
-        let data = ds.object(entry)?;
-        let (mut vertices, mut triangles) = (Vec::new(), Vec::new());
-        for part in &data.parts {
-            let base = vertices.len() as u32;
-            vertices.extend(part.vertices.iter().map(|v| v.cast::<f64>()));
-            triangles.extend(part.triangles.iter().map(|t| t.map(|k| k + base)));
-        }
+        let (vertices, triangles) = ds.object(entry)?.merged_parts();
         let mesh = capgrasp_sim::ObjectMesh::new(vertices, triangles)
             .map_err(|e| DatasetError::BadInput(format!("object {}: {e}", obj.name)))?;
         // The same per-object stage and evaluator seed stream as the generator's labels.

@@ -90,6 +90,15 @@ pub struct Sampler {
     pub fingerprint: String,
 }
 
+/// Discriminator scores of `grasps`, [`CHUNK`] at a time (bounded batch memory).
+fn chunked_scores(scorer: &GraspScorer<'_>, grasps: &[Grasp]) -> Result<Vec<f32>, ModelError> {
+    let mut out = Vec::with_capacity(grasps.len());
+    for chunk in grasps.chunks(CHUNK) {
+        out.extend(scorer.scores(chunk)?);
+    }
+    Ok(out)
+}
+
 /// First 12 hex digits of the SHA-256 over the files' bytes, in order.
 fn fingerprint_of(files: &[std::path::PathBuf]) -> Result<String, ModelError> {
     use sha2::{Digest, Sha256};
@@ -201,7 +210,6 @@ impl Sampler {
         start: Instant,
         task: &dyn Task,
     ) -> Result<SampleOutput, ModelError> {
-        let n = approach.len();
         let space = *space;
         task.checkpoint(0.5, "scoring")?;
         let disc_points = disc_cloud.in_approach_space(&space);
@@ -220,10 +228,7 @@ impl Sampler {
         };
         let refined: Vec<(Grasp, f32)> = match refine {
             RefineMode::None => {
-                let mut s = Vec::with_capacity(n);
-                for chunk in approach.chunks(CHUNK) {
-                    s.extend(scorer.scores(chunk)?);
-                }
+                let s = chunked_scores(&scorer, &approach)?;
                 approach.into_iter().zip(s).collect()
             }
             RefineMode::Unconstrained | RefineMode::Constrained => {
@@ -378,15 +383,7 @@ impl Sampler {
     ) -> Result<SampleOutput, ModelError> {
         let start = Instant::now();
         check_count(grasps.len())?;
-        if let Some(i) = grasps.iter().position(|g| !g.is_finite()) {
-            return Err(ModelError::BadInput(format!("grasp {i} is not finite")));
-        }
-        let space = ApproachSpace::for_cone(cone);
-        let disc_cloud = PreparedCloud::new(&self.discriminator.config().backbone, cloud)?;
-        let approach: Vec<Grasp> = grasps
-            .iter()
-            .map(|g| disc_cloud.grasp_to_approach(&space, g))
-            .collect();
+        let (space, disc_cloud, approach) = self.to_approach_space(cloud, cone, grasps)?;
         self.score_and_refine(
             &disc_cloud,
             &space,
@@ -408,11 +405,7 @@ impl Sampler {
         cone: &Cone,
         grasps: &[Grasp],
     ) -> Result<Vec<f32>, ModelError> {
-        if let Some(i) = grasps.iter().position(|g| !g.is_finite()) {
-            return Err(ModelError::BadInput(format!("grasp {i} is not finite")));
-        }
-        let space = ApproachSpace::for_cone(cone);
-        let disc_cloud = PreparedCloud::new(&self.discriminator.config().backbone, cloud)?;
+        let (space, disc_cloud, approach) = self.to_approach_space(cloud, cone, grasps)?;
         let disc_points = disc_cloud.in_approach_space(&space);
         let scorer = GraspScorer {
             discriminator: &self.discriminator,
@@ -420,15 +413,27 @@ impl Sampler {
             grouping: &disc_cloud.grouping,
             device: &self.device,
         };
-        let approach: Vec<Grasp> = grasps
+        chunked_scores(&scorer, &approach)
+    }
+
+    /// Caller-frame grasps on `cloud` as the discriminator sees them: the cone's approach
+    /// space, the cloud prepared (and centred) for the discriminator's backbone.
+    fn to_approach_space(
+        &self,
+        cloud: &[Point3<f32>],
+        cone: &Cone,
+        grasps: &[Grasp],
+    ) -> Result<(ApproachSpace, PreparedCloud, Vec<Grasp>), ModelError> {
+        if let Some(i) = grasps.iter().position(|g| !g.is_finite()) {
+            return Err(ModelError::BadInput(format!("grasp {i} is not finite")));
+        }
+        let space = ApproachSpace::for_cone(cone);
+        let disc_cloud = PreparedCloud::new(&self.discriminator.config().backbone, cloud)?;
+        let approach = grasps
             .iter()
             .map(|g| disc_cloud.grasp_to_approach(&space, g))
             .collect();
-        let mut out = Vec::with_capacity(grasps.len());
-        for chunk in approach.chunks(CHUNK) {
-            out.extend(scorer.scores(chunk)?);
-        }
-        Ok(out)
+        Ok((space, disc_cloud, approach))
     }
 
     /// Decode one grasp per condition row on the centred `points` (grouped as `cloud`),

@@ -141,12 +141,7 @@ pub fn load_held_out(
             let view = data.views.first().ok_or_else(|| {
                 BenchError::BadInput(format!("object {} has no rendered view", entry.name))
             })?;
-            let (mut vertices, mut triangles) = (Vec::new(), Vec::new());
-            for part in &data.parts {
-                let base = vertices.len() as u32;
-                vertices.extend(part.vertices.iter().map(|v| Point3::from(v.coords.cast())));
-                triangles.extend(part.triangles.iter().map(|t| t.map(|i| i + base)));
-            }
+            let (vertices, triangles) = data.merged_parts();
             let frame = view.view_from_obj();
             let input = match source {
                 CloudSource::View => ObjectInput {
