@@ -5,6 +5,9 @@
 # The Rust suite runs last so its summary closes the output.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# A from-scratch run gains nothing from incremental caches, which are most of the
+# target folder's size; callers may still opt in.
+export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
 
 step() { printf '\n==> %s\n' "$*"; }
 
