@@ -4,7 +4,10 @@
 //!    casting), else the cloud with its normals, or with normals estimated by PCA over
 //!    the 16 nearest neighbours and oriented away from the centroid.
 //! 2. Antipodal pairs (the dataset crate's candidate generator) fix the closing axis and
-//!    the point between the pads.
+//!    the point between the pads. A cloud (a single view, usually) rarely shows both
+//!    sides of the object, so clouds also get GPD's own candidates, which need no
+//!    observed partner: the closing axis is the normal at a random point, the pads'
+//!    centre is pushed inward from it, and the point lands at a random pad depth.
 //! 3. Hand search: the roll about the closing axis is drawn only among rolls whose
 //!    approach lies in the cone (pairs whose closing axis is too close to the cone axis
 //!    have none and are skipped), so every returned grasp is in the cone.
@@ -76,13 +79,16 @@ impl Method for Antipodal {
         let keep = capgrasp_scan::farthest_point_sample(&object.cloud, MAX_POINTS, request.seed);
         let cloud: Vec<Point3<f32>> = keep.iter().map(|&i| object.cloud[i]).collect();
         let solid = object.mesh.as_ref().and_then(solid_surface);
+        // Normals of the cloud, when the cloud (not a closed mesh) is the surface.
+        let mut cloud_normals: Option<Vec<Vector3<f32>>> = None;
         let surface: Box<dyn Surface> = match solid {
             Some(solid) => Box::new(solid),
             None => {
-                let normals = match &object.normals {
+                let normals: Vec<Vector3<f32>> = match &object.normals {
                     Some(n) => keep.iter().map(|&i| n[i]).collect(),
                     None => estimate_normals(&cloud, NORMAL_NEIGHBOURS),
                 };
+                cloud_normals = Some(normals.clone());
                 Box::new(CloudSurface::new(cloud.clone(), normals).map_err(MethodError::BadInput)?)
             }
         };
@@ -101,7 +107,16 @@ impl Method for Antipodal {
                 rng.random(),
                 &self.config,
             );
-            if pairs.is_empty() {
+            if let Some(normals) = &cloud_normals {
+                candidates.extend(normal_axis_candidates(
+                    &cloud,
+                    normals,
+                    &self.gripper,
+                    &request.cone,
+                    request.n.max(32),
+                    &mut rng,
+                ));
+            } else if pairs.is_empty() {
                 break;
             }
             for pair in pairs {
@@ -256,6 +271,41 @@ fn roll_into_cone(
     cone.contains(&grasp.approach()).then_some(grasp)
 }
 
+/// GPD's candidates on a cloud: closing along the normal at a random point, the pads'
+/// centre 5 mm to 90% of half the opening inside the surface (so the far side of an
+/// object up to most of the opening thick lies between the pads), the point at a random
+/// depth between the pads. Candidates whose normal admits no roll into the cone are
+/// skipped; the caller's cloud check rejects the colliding ones.
+fn normal_axis_candidates(
+    cloud: &[Point3<f32>],
+    normals: &[Vector3<f32>],
+    gripper: &Gripper,
+    cone: &Cone,
+    count: usize,
+    rng: &mut ChaCha8Rng,
+) -> Vec<Grasp> {
+    let f = &gripper.finger;
+    let max_inset = (0.45 * gripper.max_opening).max(0.006);
+    let mut out = Vec::with_capacity(count);
+    if cloud.is_empty() {
+        return out;
+    }
+    for _ in 0..count {
+        let i = rng.random_range(0..cloud.len());
+        let n = normals[i].cast::<f64>();
+        let Some(axis) = Unit::try_new(n, 1e-6) else {
+            continue;
+        };
+        let inset = rng.random_range(0.005..max_inset);
+        let centre = cloud[i].cast::<f64>() - axis.into_inner() * inset;
+        let depth = rng.random_range(f.pad_z_min..=f.pad_z_max);
+        if let Some(g) = roll_into_cone(&axis, &centre, depth, cone, rng) {
+            out.push(g);
+        }
+    }
+    out
+}
+
 fn any_perpendicular(x: &Vector3<f64>) -> Vector3<f64> {
     let helper = if x.x.abs() < 0.9 {
         Vector3::x()
@@ -394,6 +444,42 @@ mod tests {
             .position(|p| p.x == 0.02 && p.y.abs() < 1e-6 && p.z.abs() < 1e-6)
             .unwrap();
         assert!(n[i].x > 0.95, "{:?}", n[i]);
+    }
+
+    /// A single view of the box sees no opposite faces, so antipodal pairs cannot form;
+    /// the normal-axis candidates still find grasps, all in the cone and clear of the
+    /// seen points.
+    #[test]
+    fn a_one_sided_view_still_gets_grasps() {
+        // What a camera at (+1, +1, +1) sees: the +x, +y and +z faces.
+        let seen: Vec<Point3<f32>> = box_cloud()
+            .into_iter()
+            .filter(|p| {
+                (p.x - 0.02).abs() < 1e-6 || (p.y - 0.02).abs() < 1e-6 || (p.z - 0.03).abs() < 1e-6
+            })
+            .collect();
+        let cone = Cone::from_degrees(Vector3::new(0.0, 0.0, -1.0), 45.0).unwrap();
+        let object = ObjectInput {
+            cloud: seen.clone(),
+            ..Default::default()
+        };
+        let out = Antipodal::default()
+            .sample(
+                &object,
+                &SampleRequest {
+                    cone,
+                    n: 20,
+                    seed: 3,
+                },
+                &Silent,
+            )
+            .unwrap();
+        assert!(out.grasps.len() >= 10, "{} grasps", out.grasps.len());
+        let hand = CloudHand::new(&Gripper::franka_panda());
+        for g in &out.grasps {
+            assert!(cone.contains(&g.grasp.approach()));
+            assert!(hand.check(&g.grasp, &seen).is_some());
+        }
     }
 
     #[test]
