@@ -134,4 +134,16 @@ fn bad_input_exits_with_code_2() {
         grasps.to_str().unwrap(),
     ]);
     assert_eq!(missing.status.code(), Some(2));
+    // An unknown stage is refused, not read as the default.
+    let stage = capgrasp(&[
+        "evaluate",
+        "--object",
+        &shared("acronym/Mug_10f6e09036350e92b3f21f1137c3c347.obj"),
+        "--grasps",
+        grasps.to_str().unwrap(),
+        "--stage",
+        "sideways",
+    ]);
+    assert_eq!(stage.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&stage.stderr).contains("unknown stage"));
 }

@@ -20,6 +20,20 @@ pub enum Stage {
     Both,
 }
 
+impl std::str::FromStr for Stage {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "analytic" => Ok(Self::Analytic),
+            "physics" => Ok(Self::Physics),
+            "both" => Ok(Self::Both),
+            _ => Err(format!(
+                "unknown stage {s:?}: use analytic, physics or both"
+            )),
+        }
+    }
+}
+
 /// Gravity during the physics protocol.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", tag = "mode")]

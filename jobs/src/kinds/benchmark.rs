@@ -14,7 +14,7 @@ use serde_json::{Value, json};
 
 use capgrasp_methods::benchmark::{
     self, BenchConfig, BenchError, CloudSource, DEFAULT_ALPHAS_DEG, DEFAULT_GRASPS_PER_SECTOR,
-    ResultsDir,
+    ObjectPick, ResultsDir,
 };
 use capgrasp_methods::registry::Registry as Methods;
 use capgrasp_methods::sectors::SECTOR_COUNT;
@@ -99,9 +99,12 @@ fn default_grasps_per_sector() -> usize {
 pub struct BenchmarkPayload {
     /// A dataset folder under `<data_dir>/datasets/`; its held-out objects are used.
     pub dataset: String,
-    /// Only the first N held-out objects (default: all).
+    /// Only N held-out objects (default: all), chosen by `pick`.
     #[serde(default)]
     pub objects: Option<usize>,
+    /// `first` (default): the first N in manifest order; `spread`: N evenly spread.
+    #[serde(default)]
+    pub pick: ObjectPick,
     /// Method names (default: every available method).
     #[serde(default)]
     pub methods: Vec<String>,
@@ -234,8 +237,8 @@ impl JobKind for Benchmark {
             .dataset_dir(&p.dataset)
             .map_err(JobFailure::permanent)?;
         let config = p.config(&self.methods);
-        let objects =
-            benchmark::load_held_out(&dataset, p.objects, p.cloud).map_err(bench_failure)?;
+        let objects = benchmark::load_held_out(&dataset, p.objects, p.pick, p.cloud)
+            .map_err(bench_failure)?;
         let out = self.results_dir(ctx.job_id());
         let results = ResultsDir::open(&out, &config.fingerprint()).map_err(bench_failure)?;
         let report = benchmark::run(&objects, &self.methods, &config, &results, ctx)
@@ -254,6 +257,7 @@ impl JobKind for Benchmark {
             c.insert("dataset".into(), json!(p.dataset));
             c.insert("cloud".into(), json!(p.cloud));
             c.insert("objects_requested".into(), json!(p.objects));
+            c.insert("pick".into(), json!(p.pick));
             // Which weights each learned method ran (the runs page shows it).
             let weights: serde_json::Map<String, Value> = config
                 .methods

@@ -20,6 +20,8 @@ pub use aggregate::{CurveSummary, MethodAlphaRow, ObjectMethodRow, Summary, aggr
 pub use config::{BenchConfig, DEFAULT_ALPHAS_DEG, DEFAULT_GRASPS_PER_SECTOR, unit_seed};
 pub use discriminator::{DiscriminatorReport, discriminator_auc};
 pub use error::BenchError;
-pub use object::{BenchObject, CloudSource, SURFACE_POINTS, load_held_out};
+pub use object::{
+    BenchObject, CloudSource, ObjectPick, SURFACE_POINTS, load_held_out, pick_indices,
+};
 pub use record::{GraspOutcome, ResultsDir, UnitKey, UnitRecord};
 pub use runner::{RunReport, run};

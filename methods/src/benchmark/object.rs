@@ -112,19 +112,57 @@ impl std::str::FromStr for CloudSource {
     }
 }
 
-/// The held-out objects of a dataset folder (manifest order), at most `max_objects`.
+/// Which held-out objects `--objects N` takes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ObjectPick {
+    /// The first N in manifest order.
+    #[default]
+    First,
+    /// N spread evenly over the manifest order, so a short run mixes the dataset's
+    /// kinds of object (the default recipe lists procedural objects before meshes).
+    Spread,
+}
+
+impl std::str::FromStr for ObjectPick {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "first" => Ok(Self::First),
+            "spread" => Ok(Self::Spread),
+            _ => Err(format!("unknown object pick {s:?}: use first or spread")),
+        }
+    }
+}
+
+/// Indices of the `n` objects (all when `None` or more than `total`) that `pick` takes
+/// out of `total`, ascending and distinct.
+pub fn pick_indices(total: usize, n: Option<usize>, pick: ObjectPick) -> Vec<usize> {
+    let n = n.unwrap_or(total).min(total);
+    match pick {
+        ObjectPick::First => (0..n).collect(),
+        ObjectPick::Spread => (0..n).map(|i| i * total / n).collect(),
+    }
+}
+
+/// The held-out objects of a dataset folder (manifest order), at most `max_objects`
+/// of them, chosen by `pick`.
 /// Each contributes a cloud (`source`) in its first view's frame and its successful
 /// labelled grasps as ground truth. Objects whose file is not written yet are skipped.
 pub fn load_held_out(
     dir: &Path,
     max_objects: Option<usize>,
+    pick: ObjectPick,
     source: CloudSource,
 ) -> Result<Vec<BenchObject>, BenchError> {
     let dataset = Dataset::open(dir).map_err(|e| BenchError::BadInput(e.to_string()))?;
-    let entries: Vec<_> = dataset
+    let held_out: Vec<_> = dataset
         .completed()
         .filter(|e| e.split == Split::HeldOut)
-        .take(max_objects.unwrap_or(usize::MAX))
+        .collect();
+    let entries: Vec<_> = pick_indices(held_out.len(), max_objects, pick)
+        .into_iter()
+        .map(|i| held_out[i])
         .collect();
     if entries.is_empty() {
         return Err(BenchError::BadInput(format!(
@@ -180,4 +218,33 @@ pub fn load_held_out(
             BenchObject::new(entry.name.clone(), mesh, frame, input, ground_truth)
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn first_takes_a_prefix_and_spread_strides_over_everything() {
+        assert_eq!(pick_indices(5, Some(3), ObjectPick::First), vec![0, 1, 2]);
+        assert_eq!(
+            pick_indices(42, Some(4), ObjectPick::Spread),
+            vec![0, 10, 21, 31]
+        );
+        assert_eq!(pick_indices(3, None, ObjectPick::Spread), vec![0, 1, 2]);
+        assert_eq!(pick_indices(3, Some(9), ObjectPick::First), vec![0, 1, 2]);
+        assert!(pick_indices(0, Some(2), ObjectPick::Spread).is_empty());
+    }
+
+    #[test]
+    fn spread_indices_are_distinct_ascending_and_in_range() {
+        for total in 1..60 {
+            for n in 1..=total {
+                let idx = pick_indices(total, Some(n), ObjectPick::Spread);
+                assert_eq!(idx.len(), n);
+                assert!(idx.windows(2).all(|w| w[0] < w[1]), "{total} {n}");
+                assert!(idx.iter().all(|&i| i < total));
+            }
+        }
+    }
 }

@@ -9,9 +9,11 @@ use std::path::{Path, PathBuf};
 use super::progress::ProgressTask;
 use capgrasp_methods::Registry;
 use capgrasp_methods::benchmark::{
-    self, BenchConfig, BenchError, CloudSource, DEFAULT_GRASPS_PER_SECTOR, ResultsDir, RunReport,
+    self, BenchConfig, BenchError, CloudSource, DEFAULT_GRASPS_PER_SECTOR, ObjectPick, ResultsDir,
+    RunReport,
 };
 use capgrasp_methods::sectors::SECTOR_COUNT;
+use capgrasp_sim::Stage;
 use capgrasp_store::{Scope, StoreError, dashboards, projects, users};
 
 use super::{CliError, Report};
@@ -37,9 +39,13 @@ pub struct RunArgs {
     /// Dataset folder (with manifest.json); its held-out objects are benchmarked.
     #[arg(long, required = true)]
     pub dataset: Option<PathBuf>,
-    /// Use only the first N held-out objects.
+    /// Use only N held-out objects (chosen by --pick).
     #[arg(long)]
     pub objects: Option<usize>,
+    /// Which N objects: `first` (manifest order) or `spread` (evenly over the list,
+    /// mixing procedural objects and meshes).
+    #[arg(long, default_value = "first")]
+    pub pick: ObjectPick,
     /// Methods, comma separated (default: every method available).
     #[arg(long, value_delimiter = ',')]
     pub methods: Vec<String>,
@@ -59,6 +65,10 @@ pub struct RunArgs {
     pub out: Option<PathBuf>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Simulator stages each generated grasp goes through: `analytic`, `physics` or
+    /// `both` (the default: the analytic stage, then physics for what it keeps).
+    #[arg(long)]
+    pub stage: Option<Stage>,
     /// What the samplers see: `view` (the first rendered view, the paper's setting) or
     /// `surface` (points over the whole mesh).
     #[arg(long, default_value = "view")]
@@ -120,7 +130,7 @@ fn run_benchmark(args: RunArgs) -> Result<Report, CliError> {
     } else {
         args.methods.clone()
     };
-    let config = BenchConfig {
+    let mut config = BenchConfig {
         methods,
         alphas_deg: args.alphas.clone(),
         grasps_per_sector: args.grasps_per_sector,
@@ -132,6 +142,9 @@ fn run_benchmark(args: RunArgs) -> Result<Report, CliError> {
         seed: args.seed,
         ..BenchConfig::default()
     };
+    if let Some(stage) = args.stage {
+        config.eval.stage = stage;
+    }
     config.validate().map_err(to_cli)?;
     if args.objects == Some(0) {
         return Err(CliError::bad_input("--objects must be at least 1"));
@@ -146,7 +159,8 @@ fn run_benchmark(args: RunArgs) -> Result<Report, CliError> {
             config.grasps_per_sector, config.seed
         ))
     });
-    let objects = benchmark::load_held_out(&dataset, args.objects, args.cloud).map_err(to_cli)?;
+    let objects =
+        benchmark::load_held_out(&dataset, args.objects, args.pick, args.cloud).map_err(to_cli)?;
     let results = ResultsDir::open(&out, &config.fingerprint()).map_err(to_cli)?;
     let task = ProgressTask::new();
     let report = benchmark::run(&objects, &registry, &config, &results, &task).map_err(to_cli)?;
@@ -166,6 +180,8 @@ fn json(r: &RunReport, args: &RunArgs, out: &std::path::Path) -> serde_json::Val
         "sectors": r.config.sectors.len(),
         "seed": r.config.seed,
         "cloud": args.cloud,
+        "pick": args.pick,
+        "stage": r.config.eval.stage,
         "units_total": r.units_total,
         "units_run": r.units_run,
         "units_skipped": r.units_skipped,

@@ -23,9 +23,10 @@ pub struct Args {
     /// Grasps: JSON (list of {"q":[w,x,y,z],"p":[x,y,z]} or 4x4 matrices), NPZ, or ACRONYM .h5.
     #[arg(long)]
     pub grasps: PathBuf,
-    /// Which stages judge the grasps (default: the config's, `both`).
-    #[arg(long, value_parser = ["analytic", "physics", "both"])]
-    pub stage: Option<String>,
+    /// Which stages judge the grasps: analytic, physics or both (default: the
+    /// config's, `both`).
+    #[arg(long)]
+    pub stage: Option<Stage>,
     /// An evaluation config (JSON of capgrasp_sim::EvalConfig; missing fields take defaults).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -45,12 +46,8 @@ pub fn run(args: Args) -> Result<Report, CliError> {
         }
         None => EvalConfig::default(),
     };
-    if let Some(s) = &args.stage {
-        config.stage = match s.as_str() {
-            "analytic" => Stage::Analytic,
-            "physics" => Stage::Physics,
-            _ => Stage::Both,
-        };
+    if let Some(stage) = args.stage {
+        config.stage = stage;
     }
     let file = grasp_file::read(&args.grasps).map_err(CliError::bad_input)?;
     let scale = args.scale.or(file.scale).unwrap_or(1.0);
