@@ -33,6 +33,11 @@ pub struct SamplerTrainConfig {
     pub training: TrainConfig,
     /// KL weight beta (the paper: 1e-2).
     pub beta: f64,
+    /// Epochs over which the training loss's KL weight ramps linearly from 0 to `beta`
+    /// (0: `beta` from the first step). A warm-up lets the encoder put information in z
+    /// before the KL term pulls it to the prior, the usual guard against a collapsed
+    /// posterior. Validation always uses `beta`, so its losses compare across configs.
+    pub beta_warmup_epochs: f64,
 }
 
 impl Default for SamplerTrainConfig {
@@ -41,6 +46,19 @@ impl Default for SamplerTrainConfig {
             model: CvaeConfig::small(),
             training: TrainConfig::default(),
             beta: 1e-2,
+            beta_warmup_epochs: 0.0,
+        }
+    }
+}
+
+impl SamplerTrainConfig {
+    /// The KL weight of training step `step` (0-based) with `steps_per_epoch` steps.
+    pub fn beta_at(&self, step: usize, steps_per_epoch: usize) -> f64 {
+        let warmup = self.beta_warmup_epochs * steps_per_epoch as f64;
+        if warmup <= 0.0 {
+            self.beta
+        } else {
+            self.beta * ((step + 1) as f64 / warmup).min(1.0)
         }
     }
 }
@@ -234,7 +252,8 @@ pub fn train_sampler(
                     )
                 })
                 .collect();
-            let loss = batch_loss(&net, &items, &train_views, config.beta, &mut rng)?;
+            let beta = config.beta_at(step, steps_per_epoch);
+            let loss = batch_loss(&net, &items, &train_views, beta, &mut rng)?;
             opt.backward_step(&loss.total)?;
             sum += loss.total.to_scalar::<f32>()? as f64 * batch.len() as f64;
             task.checkpoint(
@@ -295,6 +314,21 @@ mod tests {
     use crate::training_set::{TrainingObject, View};
     use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
     use rand::SeedableRng;
+
+    #[test]
+    fn kl_weight_ramps_over_the_warmup_then_stays() {
+        let mut c = SamplerTrainConfig::default();
+        assert_eq!(c.beta_at(0, 10), c.beta);
+        c.beta_warmup_epochs = 2.0;
+        assert!((c.beta_at(0, 10) - c.beta / 20.0).abs() < 1e-15);
+        assert!((c.beta_at(9, 10) - c.beta / 2.0).abs() < 1e-15);
+        assert_eq!(c.beta_at(19, 10), c.beta);
+        assert_eq!(c.beta_at(500, 10), c.beta);
+        // Configs written before the field existed read as no warm-up.
+        let old: SamplerTrainConfig = serde_json::from_str(r#"{"beta": 0.02}"#).unwrap();
+        assert_eq!(old.beta_warmup_epochs, 0.0);
+        assert_eq!(old.beta_at(0, 10), 0.02);
+    }
 
     /// One object seen by a camera that is rotated and moved, with one grasp.
     fn set() -> TrainingSet {
