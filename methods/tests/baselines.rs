@@ -136,6 +136,7 @@ fn trained_weights(dir: &Path) {
             },
             training: train_config(),
             beta: 1e-2,
+            beta_warmup_epochs: 0.0,
         };
         train_sampler(&set, &s, &dir.join(sub), false, &Silent).unwrap();
     }

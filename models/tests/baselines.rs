@@ -186,6 +186,7 @@ fn overfit_config(condition: Conditioning) -> SamplerTrainConfig {
             ..Default::default()
         },
         beta: 1e-2,
+        beta_warmup_epochs: 0.0,
     }
 }
 

@@ -276,6 +276,7 @@ fn sampler_training_checkpoints_and_resumes() {
         model: tiny_cvae(),
         training: tiny_train_config(3),
         beta: 1e-2,
+        beta_warmup_epochs: 0.0,
     };
     // Preparing clouds checkpoints once per side; each epoch has 2 steps: the 5th checkpoint is in epoch 2.
     let cancel = CancelAfter(std::sync::atomic::AtomicUsize::new(5));

@@ -28,6 +28,7 @@ fn sampler_weights(seed: u64) -> Vec<u8> {
         model: tiny_cvae(),
         training: training(seed),
         beta: 1e-2,
+        beta_warmup_epochs: 0.0,
     };
     train_sampler(&box_set(1), &cfg, dir.path(), false, &Silent).unwrap();
     std::fs::read(dir.path().join("sampler.safetensors")).unwrap()
