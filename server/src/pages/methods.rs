@@ -500,6 +500,12 @@ fn curve_chart(points: &[Point], alpha: f64, id: String) -> Chart {
         })
         .collect();
     series.sort_by(|a, b| a.label.cmp(&b.label));
+    coverage_chart(alpha, series, id)
+}
+
+/// A success-over-coverage line chart at half-angle `alpha`: the x-axis ends a little
+/// past the largest coverage reached (at most 1), the y-axis spans 0..1.
+pub(super) fn coverage_chart(alpha: f64, series: Vec<Series>, id: String) -> Chart {
     let xmax = series
         .iter()
         .flat_map(|s| s.points.iter().map(|p| p[0]))

@@ -737,25 +737,9 @@ fn benchmark_curves(
     if series.is_empty() {
         return None;
     }
-    let xmax = series
-        .iter()
-        .flat_map(|s| s.points.iter().map(|p| p[0]))
-        .fold(0.0f64, f64::max);
-    Some(Chart {
-        title: format!("Success over coverage, α = {}", degrees(alpha)),
-        x_label: "coverage (fraction of ground-truth grasps)".into(),
-        y_label: "success rate (fraction)".into(),
-        x_range: Some((
-            0.0,
-            if xmax > 0.0 {
-                (xmax * 1.05).min(1.0)
-            } else {
-                1.0
-            },
-        )),
-        y_range: Some((0.0, 1.0)),
-        kind: ChartKind::Line,
+    Some(super::methods::coverage_chart(
+        alpha,
         series,
-        id: "compare-plot".into(),
-    })
+        "compare-plot".into(),
+    ))
 }
