@@ -44,6 +44,16 @@ fn main() {
             t.elapsed().as_secs_f64()
         );
         println!("{}", serde_json::to_string_pretty(&agreement).unwrap());
+        // Per-grasp outcomes for offline analysis: OUTCOMES_DIR=/some/dir.
+        if let Ok(dir) = std::env::var("OUTCOMES_DIR") {
+            let name = std::path::Path::new(obj)
+                .file_stem()
+                .unwrap()
+                .to_string_lossy();
+            let path = std::path::Path::new(&dir).join(format!("{name}.json"));
+            std::fs::write(&path, serde_json::to_string(&outcomes).unwrap())
+                .expect("write outcomes");
+        }
         // Held-out check: even-indexed grasps vs odd-indexed ones (the few calibrated
         // parameters were chosen looking at both; agreement on each half shows how
         // much the numbers depend on the particular grasps).

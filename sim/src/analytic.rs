@@ -69,6 +69,14 @@ pub struct AnalyticResult {
     /// Robust friction margin in [0, 1]: mean of max(0, 1 - min_mu / mu) over the grasp
     /// and its perturbed copies (0 where a copy closes on nothing).
     pub quality: f64,
+    /// How many of the perturbed copies behind `quality` are antipodal at the
+    /// configured friction.
+    #[serde(default)]
+    pub holding_copies: usize,
+    /// The nominal contacts fail the friction test but enough perturbed copies pass
+    /// it (see [`AnalyticConfig::settle_min_fraction`]): the verdict is `Pass`.
+    #[serde(default)]
+    pub settled: bool,
 }
 
 impl AnalyticResult {
@@ -502,6 +510,8 @@ pub fn analyze(
         min_mu: None,
         min_mu_grid: None,
         quality: 0.0,
+        holding_copies: 0,
+        settled: false,
     };
     if let Some(v) = collision(object, environment, hand, &pose) {
         result.verdict = v;
@@ -521,8 +531,15 @@ pub fn analyze(
     // The object fills the opening (the pads' travels add up to less than twice the
     // clearance): it touches the open fingers, unless it lies flat against both pads.
     let patch = closing.contacts[0].rays.min(closing.contacts[1].rays);
+    // ... and lies across the middle of both pads: a patch off to a pad's side rests
+    // on the finger's edge, which pushes the object out as the open fingers' edges do.
+    let centred = closing.contacts.iter().all(|c| {
+        let local = grasp.inverse_transform_point(&Point3::from(c.point));
+        local.y.abs() <= cfg.filled_opening_max_offset
+    });
     let broad = patch as f64 >= (cfg.filled_opening_min_patch * hand.pads[0].len() as f64).ceil()
-        && cfg.filled_opening_min_patch <= 1.0;
+        && cfg.filled_opening_min_patch <= 1.0
+        && centred;
     if closing.travel[0] + closing.travel[1] < 2.0 * cfg.min_pad_clearance && !broad {
         let k = if closing.travel[0] <= closing.travel[1] {
             0
@@ -589,11 +606,28 @@ pub fn analyze(
                 cfg.contact_normal,
             ) {
                 let axis = (grasp * local).rotation * Vector3::x();
-                total += margin(antipodal_min_mu(&c.contacts[0], &c.contacts[1], &axis));
+                let mu = antipodal_min_mu(&c.contacts[0], &c.contacts[1], &axis);
+                total += margin(mu);
+                if mu <= cfg.friction {
+                    result.holding_copies += 1;
+                }
             }
         }
     }
     result.quality = total / (cfg.quality_samples + 1) as f64;
+    // A free-floating object is pushed and turned by the first pad until the second
+    // one arrives: contacts that just miss the friction cone settle into force closure
+    // when nearby poses of the hand reach it.
+    let needed = (cfg.settle_min_fraction * cfg.quality_samples as f64)
+        .ceil()
+        .max(1.0);
+    if result.verdict == AnalyticVerdict::NoForceClosure
+        && cfg.settle_min_fraction <= 1.0
+        && result.holding_copies as f64 >= needed
+    {
+        result.verdict = AnalyticVerdict::Pass;
+        result.settled = true;
+    }
     result
 }
 

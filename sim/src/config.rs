@@ -57,8 +57,10 @@ impl Default for GravityMode {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ContactNormal {
+    /// The patch's hit normal best aligned with the closing axis.
     #[default]
     Best,
+    /// The patch's mean hit normal.
     Mean,
 }
 
@@ -105,6 +107,13 @@ pub struct AnalyticConfig {
     /// fingers' edges. Default 0.26 (12 of the 45 rays); 1.0 or more turns the
     /// exception off. Calibrated on ACRONYM's mug (see docs/simulation.md).
     pub filled_opening_min_patch: f64,
+    /// The flat-lying exception also needs each pad's patch centred across the pad:
+    /// its mean within this distance (m) of the pad's centre line (gripper y = 0). A
+    /// patch off to one side lies on the finger's edge, and an object that fills the
+    /// opening is pushed out there. Default 0.005 (the middle three of the five ray
+    /// columns, the pad is +-0.0105 wide); calibrated on ACRONYM's mug (see
+    /// docs/simulation.md); 0.0105 or more keeps every flat-lying patch.
+    pub filled_opening_max_offset: f64,
     /// How a pad's contact normal is taken from its patch of ray hits: `best`, the hit
     /// normal most aligned with the closing axis (a flat pad settles on an edge or a
     /// facet it straddles), or `mean`, the patch's mean normal. Default `best`.
@@ -113,6 +122,15 @@ pub struct AnalyticConfig {
     /// rotation sigma 3 degrees), each closed with a 3 x 3 ray grid per pad. Default 4;
     /// 0 makes the quality the single-grasp margin.
     pub quality_samples: usize,
+    /// Settling: a grasp whose nominal contacts fail the friction test passes when at
+    /// least this fraction of its `quality_samples` perturbed copies (at least one) are
+    /// antipodal at `friction`. The object is free-floating while the fingers close:
+    /// the first pad pushes and turns it by millimetres and degrees (ACRONYM records
+    /// this motion during closing), so contacts that just miss the friction cone may
+    /// settle into ones that hold. Values above 1 turn it off (the nominal test alone).
+    /// Default 0.5 (2 of the 4 copies), calibrated on ACRONYM's labels (see
+    /// docs/simulation.md).
+    pub settle_min_fraction: f64,
     /// Narrowest closing width (m) treated as a real grasp: closing below it means the
     /// fingers met (almost) nothing. Default 0.001.
     pub min_closing_width: f64,
@@ -129,8 +147,10 @@ impl Default for AnalyticConfig {
             collision_margin: 0.0,
             min_pad_clearance: 0.004,
             filled_opening_min_patch: 0.26,
+            filled_opening_max_offset: 0.005,
             contact_normal: ContactNormal::Best,
             quality_samples: 4,
+            settle_min_fraction: 0.5,
             min_closing_width: 0.001,
         }
     }
@@ -298,6 +318,12 @@ impl EvalConfig {
         }
         if !(a.filled_opening_min_patch >= 0.0 && a.filled_opening_min_patch.is_finite()) {
             return bad("analytic.filled_opening_min_patch must be a fraction >= 0");
+        }
+        if !(a.filled_opening_max_offset >= 0.0 && a.filled_opening_max_offset.is_finite()) {
+            return bad("analytic.filled_opening_max_offset must be >= 0 m");
+        }
+        if !(a.settle_min_fraction >= 0.0 && a.settle_min_fraction.is_finite()) {
+            return bad("analytic.settle_min_fraction must be a fraction >= 0");
         }
         if a.quality_samples > 256 {
             return bad("analytic.quality_samples must be at most 256");

@@ -201,3 +201,52 @@ fn table_under_the_object_blocks_low_grasps_only() {
     assert_eq!(out[0].verdict, Verdict::Held, "{:?}", out[0]);
     assert_eq!(out[1].verdict, Verdict::Collision, "{:?}", out[1]);
 }
+
+#[test]
+fn flat_lying_exception_needs_the_patch_across_the_middle_of_the_pads() {
+    // 77 mm across the pads (1.5 mm travel each), 12 mm wide along the pads' width:
+    // centred, it lies across the middle three ray columns; moved 7 mm along the pads'
+    // width it lies on their edge half (two columns), where the open fingers' edges
+    // push an object that fills the opening out.
+    let half = Vector3::new(0.0385, 0.006, 0.015);
+    let centred = ObjectMesh::cuboid(Point3::origin(), half).unwrap();
+    let aside = ObjectMesh::cuboid(Point3::new(0.0, 0.007, 0.0), half).unwrap();
+    let g = top_down(Vector3::zeros());
+    let cfg = config(Stage::Analytic);
+    let out = evaluate(&centred, &[g], &cfg, &Silent).unwrap();
+    assert_eq!(out[0].verdict, Verdict::ForceClosure, "{:?}", out[0]);
+    let out = evaluate(&aside, &[g], &cfg, &Silent).unwrap();
+    assert_eq!(out[0].verdict, Verdict::Collision, "{:?}", out[0]);
+    assert!(out[0].contacts.is_empty());
+    // Allowing any offset keeps the flat-lying exception for it.
+    let mut loose = cfg.clone();
+    loose.analytic.filled_opening_max_offset = 0.0105;
+    let out = evaluate(&aside, &[g], &loose, &Silent).unwrap();
+    assert_eq!(out[0].verdict, Verdict::ForceClosure, "{:?}", out[0]);
+}
+
+#[test]
+fn contacts_that_just_miss_the_friction_cone_settle() {
+    // The sphere pinched 2 cm off-centre needs mu ~0.46 at its nominal contacts. Hand
+    // poses 2 mm / 3 degrees away need a little more or less: at a friction just under
+    // the nominal need some copies hold (the object settles), far under it none do.
+    let obj = ObjectMesh::sphere(Point3::origin(), 0.025, 32, 48).unwrap();
+    let g = top_down(Vector3::new(0.0, 0.02, 0.0));
+    let mut cfg = config(Stage::Analytic);
+    cfg.analytic.quality_samples = 32;
+    cfg.analytic.settle_min_fraction = 2.0;
+    let nominal = evaluate(&obj, &[g], &cfg, &Silent).unwrap()[0]
+        .min_mu
+        .unwrap();
+    cfg.analytic.friction = 0.9 * nominal;
+    let off = evaluate(&obj, &[g], &cfg, &Silent).unwrap();
+    assert_eq!(off[0].verdict, Verdict::NoForceClosure, "{:?}", off[0]);
+    // One holding copy in 32 is enough here.
+    cfg.analytic.settle_min_fraction = 1.0 / 32.0;
+    let near = evaluate(&obj, &[g], &cfg, &Silent).unwrap();
+    assert_eq!(near[0].verdict, Verdict::ForceClosure, "{:?}", near[0]);
+    assert!(near[0].analytic_success);
+    cfg.analytic.friction = 0.5 * nominal;
+    let far = evaluate(&obj, &[g], &cfg, &Silent).unwrap();
+    assert_eq!(far[0].verdict, Verdict::NoForceClosure, "{:?}", far[0]);
+}
