@@ -100,7 +100,7 @@ fn chunked_scores(scorer: &GraspScorer<'_>, grasps: &[Grasp]) -> Result<Vec<f32>
 }
 
 /// First 12 hex digits of the SHA-256 over the files' bytes, in order.
-fn fingerprint_of(files: &[std::path::PathBuf]) -> Result<String, ModelError> {
+pub(crate) fn fingerprint_of(files: &[std::path::PathBuf]) -> Result<String, ModelError> {
     use sha2::{Digest, Sha256};
     let mut hasher = Sha256::new();
     for f in files {
@@ -446,41 +446,89 @@ impl Sampler {
         seed: u64,
         task: &dyn Task,
     ) -> Result<Vec<Grasp>, ModelError> {
-        let n = rows.len();
-        let latent = self.cvae.config().latent;
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let mut out = Vec::with_capacity(n);
-        let mut done = 0;
-        while done < n {
-            let m = CHUNK.min(n - done);
-            task.checkpoint(0.5 * done as f64 / n as f64, "decoding grasps")?;
-            let samples: Vec<GroupingSample<'_>> = (0..m)
-                .map(|_| GroupingSample {
-                    grouping: &cloud.grouping,
-                    cloud: points,
-                    prefix: &[],
-                })
-                .collect();
-            // Sampling needs no gradients: the fused backbone path.
-            let g = BatchGrouping::new(&self.cvae.config().backbone, &samples, &self.device)?
-                .for_inference();
-            let np = points.len();
-            let clouds = BatchGrouping::clouds_tensor(&[points], &self.device)?
-                .broadcast_as((m, np, 3))?
-                .contiguous()?;
-            let z: Vec<f32> = (0..m * latent)
-                .map(|_| StandardNormal.sample(&mut rng))
-                .collect();
-            let z = Tensor::from_vec(z, (m, latent), &self.device)?;
-            let c = self
-                .cvae
-                .condition_tensor(&rows[done..done + m], &self.device)?;
-            let d = self.cvae.decode(&g, &g.positions(None, &clouds)?, &z, &c)?;
-            out.extend(grasps_from_tensors(&d.quaternion, &d.translation)?);
-            done += m;
-        }
-        Ok(out)
+        decode_rows(&self.cvae, &self.device, cloud, points, rows, seed, task)
     }
+}
+
+/// Decode one grasp per condition row with `cvae` on the centred `points` (grouped as
+/// `cloud`), in chunks; z ~ N(0, I) drawn from one seeded stream.
+pub(crate) fn decode_rows(
+    cvae: &Cvae,
+    device: &Device,
+    cloud: &PreparedCloud,
+    points: &[Point3<f32>],
+    rows: &[Vec<f32>],
+    seed: u64,
+    task: &dyn Task,
+) -> Result<Vec<Grasp>, ModelError> {
+    let n = rows.len();
+    let latent = cvae.config().latent;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut out = Vec::with_capacity(n);
+    let mut done = 0;
+    while done < n {
+        let m = CHUNK.min(n - done);
+        task.checkpoint(0.5 * done as f64 / n as f64, "decoding grasps")?;
+        let samples: Vec<GroupingSample<'_>> = (0..m)
+            .map(|_| GroupingSample {
+                grouping: &cloud.grouping,
+                cloud: points,
+                prefix: &[],
+            })
+            .collect();
+        // Sampling needs no gradients: the fused backbone path.
+        let g = BatchGrouping::new(&cvae.config().backbone, &samples, device)?.for_inference();
+        let np = points.len();
+        let clouds = BatchGrouping::clouds_tensor(&[points], device)?
+            .broadcast_as((m, np, 3))?
+            .contiguous()?;
+        let z: Vec<f32> = (0..m * latent)
+            .map(|_| StandardNormal.sample(&mut rng))
+            .collect();
+        let z = Tensor::from_vec(z, (m, latent), device)?;
+        let c = cvae.condition_tensor(&rows[done..done + m], device)?;
+        let d = cvae.decode(&g, &g.positions(None, &clouds)?, &z, &c)?;
+        out.extend(grasps_from_tensors(&d.quaternion, &d.translation)?);
+        done += m;
+    }
+    Ok(out)
+}
+
+/// `n` unscored grasps from a CAPGrasp (alpha-conditioned) `cvae` for `cloud` in `cone`
+/// (same frame), in that frame: what [`Sampler::sample`] decodes before scoring. The
+/// discriminator trainer uses it to label the sampler's own proposals.
+pub fn propose_in_cone(
+    cvae: &Cvae,
+    cloud: &[Point3<f32>],
+    cone: &Cone,
+    n: usize,
+    seed: u64,
+) -> Result<Vec<Grasp>, ModelError> {
+    if !matches!(cvae.config().condition, Conditioning::Alpha) {
+        return Err(ModelError::BadInput(format!(
+            "proposals need CAPGrasp weights conditioned on alpha, not {}",
+            cvae.config().condition.describe()
+        )));
+    }
+    check_count(n)?;
+    let device = Device::Cpu;
+    let space = ApproachSpace::for_cone(cone);
+    let prepared = PreparedCloud::new(&cvae.config().backbone, cloud)?;
+    let points = prepared.in_approach_space(&space);
+    let rows = vec![vec![cone.half_angle() as f32]; n];
+    let grasps = decode_rows(
+        cvae,
+        &device,
+        &prepared,
+        &points,
+        &rows,
+        seed,
+        &crate::task::Silent,
+    )?;
+    Ok(grasps
+        .iter()
+        .map(|g| prepared.grasp_from_approach(&space, g))
+        .collect())
 }
 
 fn check_count(n: usize) -> Result<(), ModelError> {

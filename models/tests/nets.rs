@@ -15,7 +15,8 @@ use capgrasp_models::nets::pointnet2::{farthest_point_sample, points_tensor};
 use capgrasp_models::nets::{BatchGrouping, Cvae, Discriminator, GroupingSample};
 use capgrasp_models::task::{Silent, Task};
 use capgrasp_models::train::{
-    DiscriminatorTrainConfig, SamplerTrainConfig, TrainConfig, train_discriminator, train_sampler,
+    DiscriminatorTrainConfig, GraspLabeler, ProposalConfig, SampleMix, SamplerTrainConfig,
+    TrainConfig, train_discriminator, train_sampler,
 };
 use capgrasp_models::{ApproachSpace, Grasp, ModelError, PANDA_CONTROL_POINTS};
 use common::*;
@@ -329,6 +330,73 @@ fn discriminator_training_reports_auc() {
         .expect("both classes in validation");
     assert!((0.0..=1.0).contains(&auc));
     assert!(dir.path().join("discriminator.safetensors").is_file());
+}
+
+/// Labels a grasp a success when its position lies above the object's centre (any
+/// fixed rule will do: the test is about which grasps reach the labeller).
+struct CountingLabeler(std::sync::atomic::AtomicUsize);
+
+impl GraspLabeler for CountingLabeler {
+    fn label(&self, _object: usize, grasps: &[Grasp]) -> Vec<bool> {
+        self.0
+            .fetch_add(grasps.len(), std::sync::atomic::Ordering::Relaxed);
+        grasps.iter().map(|g| g.position.y > 0.0).collect()
+    }
+}
+
+#[test]
+fn discriminator_trains_on_labelled_sampler_proposals() {
+    let set = box_set(3);
+    let sampler_dir = tempfile::tempdir().unwrap();
+    let scfg = SamplerTrainConfig {
+        model: tiny_cvae(),
+        training: tiny_train_config(1),
+        ..Default::default()
+    };
+    train_sampler(&set, &scfg, sampler_dir.path(), false, &Silent).unwrap();
+
+    let proposals = ProposalConfig {
+        sampler: sampler_dir.path().to_path_buf(),
+        cones_per_object: 2,
+        grasps_per_cone: 3,
+        ..Default::default()
+    };
+    let cfg = DiscriminatorTrainConfig {
+        model: tiny_discriminator(),
+        training: tiny_train_config(1),
+        // Only the proposals: training fails if none were made or labelled.
+        mix: SampleMix {
+            positives: 0.0,
+            hard_negatives: 0.0,
+            failures: 0.0,
+            proposals: 1.0,
+        },
+        perturbed_per_object: 4,
+        proposals: Some(proposals),
+        ..Default::default()
+    };
+    let out = tempfile::tempdir().unwrap();
+    // Without a simulator to label them, proposals are refused.
+    assert!(matches!(
+        train_discriminator(&set, &cfg, None, out.path(), false, &Silent),
+        Err(ModelError::BadConfig(_))
+    ));
+    let labeler = CountingLabeler(Default::default());
+    let report =
+        train_discriminator(&set, &cfg, Some(&labeler), out.path(), false, &Silent).unwrap();
+    assert_eq!(report.epochs.len(), 1);
+    // Per object: 4 perturbed positives, then 2 cones x 3 proposals, each with one
+    // perturbed copy.
+    assert_eq!(
+        labeler.0.load(std::sync::atomic::Ordering::Relaxed),
+        3 * (4 + 2 * 3 * 2)
+    );
+    let recipe: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.path().join("data_recipe.json")).unwrap(),
+    )
+    .unwrap();
+    let fingerprint = recipe["proposal_sampler"]["sha256_12"].as_str().unwrap();
+    assert_eq!(fingerprint.len(), 12);
 }
 
 #[test]

@@ -6,6 +6,14 @@
 //! (translation up to 3 cm per axis, rotation up to 0.6 rad) and keeping the
 //! perturbations the labeller calls failures. When a pool is empty its share is
 //! spread over the others.
+//!
+//! Optionally ([`ProposalConfig`]) a fourth pool holds the grasps the trained CAPGrasp
+//! sampler itself proposes on the training objects, plus one refinement-sized
+//! perturbation of each (Metropolis-Hastings' proposal distribution), all labelled by
+//! simulation. Those are exactly the grasps the discriminator ranks and refines at
+//! inference; without them it only learns to tell dataset positives from far-off
+//! perturbations and dataset failures, and its ranking of the sampler's output (what
+//! the top-10 figure and refinement depend on) is much weaker than its overall AUC.
 
 use std::path::Path;
 
@@ -40,6 +48,9 @@ pub struct SampleMix {
     pub positives: f64,
     pub hard_negatives: f64,
     pub failures: f64,
+    /// The sampler's own labelled proposals (needs [`DiscriminatorTrainConfig::proposals`]).
+    #[serde(default)]
+    pub proposals: f64,
 }
 
 impl Default for SampleMix {
@@ -48,6 +59,35 @@ impl Default for SampleMix {
             positives: 0.3,
             hard_negatives: 0.4,
             failures: 0.3,
+            proposals: 0.0,
+        }
+    }
+}
+
+/// Where and how many of the sampler's own proposals to label per training object.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ProposalConfig {
+    /// A weights folder with a CAPGrasp (alpha-conditioned) sampler, relative to the
+    /// working directory; its fingerprint goes into the data recipe.
+    pub sampler: std::path::PathBuf,
+    /// Cones per object: a random view, a uniform random axis, alpha ~ U(0, alpha_max].
+    pub cones_per_object: usize,
+    pub grasps_per_cone: usize,
+    /// One perturbation of each proposal, with refinement's proposal bounds.
+    pub perturb_translation: f64,
+    pub perturb_rotation: f64,
+}
+
+impl Default for ProposalConfig {
+    fn default() -> Self {
+        let refine = crate::refine::RefineConfig::default();
+        Self {
+            sampler: crate::weights::default_weights_dir(),
+            cones_per_object: 8,
+            grasps_per_cone: 16,
+            perturb_translation: refine.mh_translation,
+            perturb_rotation: refine.mh_rotation,
         }
     }
 }
@@ -63,6 +103,8 @@ pub struct DiscriminatorTrainConfig {
     pub perturb_rotation: f64,
     /// Perturbed positives labelled per object (with a labeller).
     pub perturbed_per_object: usize,
+    /// Label the sampler's own proposals (with a labeller); `mix.proposals` weighs them.
+    pub proposals: Option<ProposalConfig>,
 }
 
 impl Default for DiscriminatorTrainConfig {
@@ -74,13 +116,67 @@ impl Default for DiscriminatorTrainConfig {
             perturb_translation: 0.03,
             perturb_rotation: 0.6,
             perturbed_per_object: 100,
+            proposals: None,
         }
     }
 }
 
-/// (slot, object, grasp) pools of one side of the split.
+/// One labelled example: (slot in the split, object index, grasp in the object frame,
+/// success).
+type Item = (usize, usize, Grasp, bool);
+
+/// Pools of one side of the split: positives, hard negatives, failures, proposals.
 struct Pools {
-    pools: [Vec<(usize, usize, Grasp)>; 3],
+    pools: [Vec<Item>; 4],
+}
+
+/// The sampler whose proposals get labelled.
+struct Proposer<'a> {
+    cvae: crate::nets::Cvae,
+    config: &'a ProposalConfig,
+}
+
+impl Proposer<'_> {
+    /// Proposals for `obj` plus one perturbation of each, object frame.
+    fn propose<R: Rng>(
+        &self,
+        obj: &crate::training_set::TrainingObject,
+        alpha_max: f64,
+        rng: &mut R,
+    ) -> Result<Vec<Grasp>, ModelError> {
+        let cfg = self.config;
+        let mut out = Vec::with_capacity(2 * cfg.cones_per_object * cfg.grasps_per_cone);
+        for _ in 0..cfg.cones_per_object {
+            let view = &obj.views[rng.random_range(0..obj.views.len())];
+            // Uniform on the sphere: z ~ U[-1, 1], azimuth ~ U[0, 2 pi).
+            let z: f64 = rng.random_range(-1.0..=1.0);
+            let phi = rng.random::<f64>() * std::f64::consts::TAU;
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            let axis = nalgebra::Vector3::new(r * phi.cos(), r * phi.sin(), z);
+            // (0, alpha_max]: 1 - U[0, 1) is in (0, 1].
+            let alpha = alpha_max * (1.0 - rng.random::<f64>());
+            let cone = crate::geometry::Cone::new(axis, alpha)?;
+            let object_from_camera = view.camera_from_object.inverse();
+            let in_camera = crate::sampler::propose_in_cone(
+                &self.cvae,
+                &view.cloud,
+                &cone,
+                cfg.grasps_per_cone,
+                rng.random(),
+            )?;
+            for g in in_camera {
+                let g = g.transformed_by(&object_from_camera);
+                out.push(g);
+                out.push(perturb(
+                    &g,
+                    cfg.perturb_translation,
+                    cfg.perturb_rotation,
+                    rng,
+                ));
+            }
+        }
+        Ok(out)
+    }
 }
 
 impl Pools {
@@ -88,22 +184,23 @@ impl Pools {
         set: &TrainingSet,
         objects: &[usize],
         labeler: Option<&dyn GraspLabeler>,
+        proposer: Option<&Proposer<'_>>,
         cfg: &DiscriminatorTrainConfig,
         task: &dyn Task,
     ) -> Result<Self, ModelError> {
-        let mut pools: [Vec<(usize, usize, Grasp)>; 3] = Default::default();
+        let mut pools: [Vec<Item>; 4] = Default::default();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.training.seed ^ 0x4E6A);
+        let mut prng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.training.seed ^ 0x9B0F);
+        let alpha_max = cfg.training.alpha_max_deg.to_radians();
         for (slot, &o) in objects.iter().enumerate() {
             let obj = &set.objects[o];
-            pools[0].extend(obj.positives().map(|g| (slot, o, *g)));
-            pools[2].extend(obj.failures().map(|g| (slot, o, *g)));
-            pools[1].extend(obj.hard_negatives.iter().map(|g| (slot, o, *g)));
-            if let Some(l) = labeler {
-                task.checkpoint(0.0, &format!("labelling perturbed grasps of {}", obj.name))?;
-                let pos: Vec<Grasp> = obj.positives().copied().collect();
-                if pos.is_empty() {
-                    continue;
-                }
+            pools[0].extend(obj.positives().map(|g| (slot, o, *g, true)));
+            pools[2].extend(obj.failures().map(|g| (slot, o, *g, false)));
+            pools[1].extend(obj.hard_negatives.iter().map(|g| (slot, o, *g, false)));
+            let Some(l) = labeler else { continue };
+            task.checkpoint(0.0, &format!("labelling perturbed grasps of {}", obj.name))?;
+            let pos: Vec<Grasp> = obj.positives().copied().collect();
+            if !pos.is_empty() {
                 let perturbed: Vec<Grasp> = (0..cfg.perturbed_per_object)
                     .map(|i| {
                         perturb(
@@ -117,18 +214,36 @@ impl Pools {
                 let labels = l.label(o, &perturbed);
                 for (g, ok) in perturbed.iter().zip(labels) {
                     if !ok {
-                        pools[1].push((slot, o, *g));
+                        pools[1].push((slot, o, *g, false));
                     }
                 }
+            }
+            if let Some(p) = proposer
+                && !obj.views.is_empty()
+            {
+                task.checkpoint(0.0, &format!("labelling sampler proposals on {}", obj.name))?;
+                let proposals = p.propose(obj, alpha_max, &mut prng)?;
+                let labels = l.label(o, &proposals);
+                pools[3].extend(
+                    proposals
+                        .iter()
+                        .zip(labels)
+                        .map(|(g, ok)| (slot, o, *g, ok)),
+                );
             }
         }
         Ok(Self { pools })
     }
 
     /// Draw one (slot, object, grasp, label) by the mix.
-    fn draw<R: Rng>(&self, mix: &SampleMix, rng: &mut R) -> Option<(usize, usize, Grasp, bool)> {
-        let w = [mix.positives, mix.hard_negatives, mix.failures];
-        let total: f64 = (0..3)
+    fn draw<R: Rng>(&self, mix: &SampleMix, rng: &mut R) -> Option<Item> {
+        let w = [
+            mix.positives,
+            mix.hard_negatives,
+            mix.failures,
+            mix.proposals,
+        ];
+        let total: f64 = (0..4)
             .filter(|&k| !self.pools[k].is_empty())
             .map(|k| w[k].max(0.0))
             .sum();
@@ -148,15 +263,16 @@ impl Pools {
             u -= w[k].max(0.0);
         }
         let k = kind?;
-        let (s, o, g) = self.pools[k][rng.random_range(0..self.pools[k].len())];
-        Some((s, o, g, k == 0))
+        Some(self.pools[k][rng.random_range(0..self.pools[k].len())])
     }
 
-    fn sizes(&self) -> [usize; 3] {
+    /// Positives, negatives (hard negatives + failures + failed proposals), proposals.
+    fn sizes(&self) -> [usize; 4] {
         [
             self.pools[0].len(),
             self.pools[1].len(),
             self.pools[2].len(),
+            self.pools[3].len(),
         ]
     }
 }
@@ -215,10 +331,49 @@ pub fn train_discriminator(
     if val_idx.is_empty() {
         val_idx = train_idx.clone();
     }
-    let train_pools = Pools::new(set, &train_idx, labeler, config, task)?;
-    let val_pools = Pools::new(set, &val_idx, labeler, config, task)?;
-    let [p, h, f] = train_pools.sizes();
-    if p == 0 || h + f == 0 {
+    let dev = cpu();
+    let mut recipe = set.recipe.clone();
+    let proposer = match &config.proposals {
+        None => None,
+        Some(pc) => {
+            if labeler.is_none() {
+                return Err(ModelError::BadConfig(
+                    "proposals need a simulator to label them: train on a generated dataset (not an imported one)".into(),
+                ));
+            }
+            if pc.cones_per_object == 0 || pc.grasps_per_cone == 0 {
+                return Err(ModelError::BadConfig(
+                    "proposals: cones_per_object and grasps_per_cone must be at least 1".into(),
+                ));
+            }
+            let cvae = weights::load_cvae(&pc.sampler, &dev)?;
+            let fingerprint =
+                crate::sampler::fingerprint_of(&[pc.sampler.join(weights::SAMPLER_WEIGHTS)])?;
+            if let Some(r) = recipe.as_object_mut() {
+                r.insert(
+                    "proposal_sampler".into(),
+                    serde_json::json!({"dir": pc.sampler, "sha256_12": fingerprint}),
+                );
+            } else {
+                recipe = serde_json::json!({
+                    "dataset": recipe,
+                    "proposal_sampler": {"dir": pc.sampler, "sha256_12": fingerprint},
+                });
+            }
+            Some(Proposer { cvae, config: pc })
+        }
+    };
+    let train_pools = Pools::new(set, &train_idx, labeler, proposer.as_ref(), config, task)?;
+    let val_pools = Pools::new(set, &val_idx, labeler, proposer.as_ref(), config, task)?;
+    let [p, h, f, q] = train_pools.sizes();
+    let q_pos = train_pools.pools[3].iter().filter(|i| i.3).count();
+    task.progress(
+        0.05,
+        &format!(
+            "discriminator pools: {p} positives, {h} hard negatives, {f} failures, {q} proposals ({q_pos} successful)"
+        ),
+    );
+    if p + q_pos == 0 || h + f + (q - q_pos) == 0 {
         return Err(ModelError::BadTrainingSet(format!(
             "the discriminator needs successes and failures: {p} positives, {h} hard negatives, {f} failures"
         )));
@@ -226,7 +381,6 @@ pub fn train_discriminator(
     let train_views = prepare_views(set, &train_idx, &config.model.backbone, task)?;
     let val_views = prepare_views(set, &val_idx, &config.model.backbone, task)?;
 
-    let dev = cpu();
     let (net, mut varmap) = build_discriminator_seeded(&config.model, &dev, tc.seed)?;
     let cfg_json =
         serde_json::to_value(config).map_err(|e| ModelError::BadConfig(e.to_string()))?;
@@ -240,7 +394,7 @@ pub fn train_discriminator(
     let mut opt = optimizer(&varmap, tc)?;
     let alpha_max = tc.alpha_max_deg.to_radians();
     let per_epoch = if tc.samples_per_epoch == 0 {
-        p + h + f
+        p + h + f + q
     } else {
         tc.samples_per_epoch
     };
@@ -331,7 +485,7 @@ pub fn train_discriminator(
         state.history.push(record);
         state.epochs_done = epoch + 1;
         state.elapsed_s += t0.seconds();
-        ckpt.save(&varmap, &cfg_json, &set.recipe, &state)?;
+        ckpt.save(&varmap, &cfg_json, &recipe, &state)?;
     }
     Ok(TrainReport {
         epochs: state.history.clone(),

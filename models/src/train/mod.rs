@@ -13,5 +13,7 @@ pub mod discriminator;
 pub mod sampler;
 
 pub use common::{EpochRecord, LrSchedule, TrainConfig, TrainReport};
-pub use discriminator::{DiscriminatorTrainConfig, GraspLabeler, SampleMix, train_discriminator};
+pub use discriminator::{
+    DiscriminatorTrainConfig, GraspLabeler, ProposalConfig, SampleMix, train_discriminator,
+};
 pub use sampler::{SamplerTrainConfig, train_sampler};
