@@ -12,6 +12,7 @@ pub mod graspnet;
 pub mod method;
 pub mod registry;
 pub mod sectors;
+pub mod spread;
 
 pub use coverage::{CoverageRule, kept_ratio};
 pub use curve::{CurvePoint, SuccessCoverageCurve};

@@ -12,6 +12,7 @@ use std::collections::HashMap;
 use serde::Serialize;
 
 use crate::curve::{CurvePoint, ScoredOutcome, SuccessCoverageCurve};
+use crate::spread::GraspSpread;
 
 use super::record::UnitRecord;
 
@@ -34,8 +35,20 @@ pub struct MethodAlphaRow {
     /// Success rate of each unit's [`TOP_K`] best-scored grasps, pooled over the units
     /// (the paper's and issue's "top-10 scored grasps" figure).
     pub top_k_success_rate: Option<f64>,
+    /// Mean over the units (those that measured it) of their grasps' spread.
+    pub spread: Option<GraspSpread>,
     /// Mean wall time of one sampling call, ms.
     pub sample_ms: f64,
+}
+
+/// Mean spread over the units that measured one.
+fn mean_spread(units: &[&UnitRecord]) -> Option<GraspSpread> {
+    let spreads: Vec<GraspSpread> = units.iter().filter_map(|u| u.spread).collect();
+    let n = spreads.len() as f64;
+    (!spreads.is_empty()).then(|| GraspSpread {
+        position_m: spreads.iter().map(|s| s.position_m).sum::<f64>() / n,
+        approach_deg: spreads.iter().map(|s| s.approach_deg).sum::<f64>() / n,
+    })
 }
 
 /// Best-scored grasps per unit counted by [`MethodAlphaRow::top_k_success_rate`].
@@ -124,6 +137,7 @@ pub fn aggregate(records: &[UnitRecord], methods: &[String], alphas_deg: &[f64])
                 ground_truth,
                 covered: units.iter().map(|r| r.covered).sum(),
                 top_k_success_rate: top_k_success(&units, TOP_K),
+                spread: mean_spread(&units),
                 sample_ms: units.iter().map(|r| r.sample_ms).sum::<f64>() / units.len() as f64,
             });
             summary.curves.push(CurveSummary {
@@ -263,8 +277,25 @@ mod tests {
             sample_ms: 1.0,
             eval_ms: 1.0,
             verdicts: BTreeMap::new(),
+            spread: Some(GraspSpread {
+                position_m: 0.01 * sector as f64,
+                approach_deg: 5.0,
+            }),
             outcomes,
         }
+    }
+
+    #[test]
+    fn spread_is_the_mean_over_units() {
+        let a = unit("o", 1, 0, &[(1.0, true, &[])]);
+        let mut b = unit("o", 3, 0, &[(1.0, true, &[])]);
+        let mut none = unit("o", 5, 0, &[(1.0, true, &[])]);
+        none.spread = None;
+        b.spread.as_mut().unwrap().approach_deg = 15.0;
+        let s = aggregate(&[a, b, none], &["m".into()], &[30.0]);
+        let spread = s.table[0].spread.unwrap();
+        assert!((spread.position_m - 0.02).abs() < 1e-12, "{spread:?}");
+        assert!((spread.approach_deg - 10.0).abs() < 1e-12, "{spread:?}");
     }
 
     #[test]

@@ -56,6 +56,10 @@ pub struct UnitRecord {
     pub eval_ms: f64,
     /// Simulator verdicts by name.
     pub verdicts: BTreeMap<String, usize>,
+    /// How spread out the returned grasps are (`None` for fewer than two, and in
+    /// records written before it was measured).
+    #[serde(default)]
+    pub spread: Option<crate::spread::GraspSpread>,
     pub outcomes: Vec<GraspOutcome>,
 }
 

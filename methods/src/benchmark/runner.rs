@@ -280,6 +280,7 @@ fn run_unit(
         sample_ms,
         eval_ms,
         verdicts,
+        spread: crate::spread::spread(&sampled.grasps.iter().map(|g| g.grasp).collect::<Vec<_>>()),
         outcomes,
     })
 }

@@ -194,6 +194,7 @@ fn json(r: &RunReport, args: &RunArgs, out: &std::path::Path) -> serde_json::Val
             "kept_ratio": row.kept_ratio,
             "success_rate": row.success_rate,
             "top10_success_rate": row.top_k_success_rate,
+            "spread": row.spread,
             "grasps": row.grasps,
             "units": row.units,
             "ground_truth": row.ground_truth,
@@ -300,6 +301,22 @@ fn human(r: &RunReport, out: &std::path::Path) -> String {
                 "{:>17}",
                 pct(cell(m, a).and_then(|r| r.top_k_success_rate))
             );
+        }
+        let _ = writeln!(s, "{line}");
+    }
+    let _ = writeln!(
+        s,
+        "\nspread of each unit's grasps: RMS distance of their centres (cm) / mean angle to their mean approach (deg)"
+    );
+    let _ = writeln!(s, "{header}");
+    for m in &c.methods {
+        let mut line = format!("{m:<18}");
+        for &a in &c.alphas_deg {
+            let cellv = cell(m, a)
+                .and_then(|r| r.spread)
+                .map(|sp| format!("{:.1} / {:.1}", 100.0 * sp.position_m, sp.approach_deg))
+                .unwrap_or_else(|| "-".into());
+            let _ = write!(line, "{cellv:>17}");
         }
         let _ = writeln!(s, "{line}");
     }
