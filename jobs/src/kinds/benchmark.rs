@@ -13,11 +13,10 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
 use capgrasp_methods::benchmark::{
-    self, BenchConfig, BenchError, CloudSource, DEFAULT_ALPHAS_DEG, DEFAULT_GRASPS_PER_SECTOR,
-    ObjectPick, ResultsDir,
+    self, BenchConfig, BenchError, BenchRequest, CloudSource, DEFAULT_ALPHAS_DEG,
+    DEFAULT_GRASPS_PER_SECTOR, ObjectPick, ResultsDir,
 };
 use capgrasp_methods::registry::Registry as Methods;
-use capgrasp_methods::sectors::SECTOR_COUNT;
 use capgrasp_models::task::Task;
 use capgrasp_sim::Stage;
 use capgrasp_store::dashboards::{self, NewBenchmarkRun};
@@ -133,26 +132,17 @@ pub struct BenchmarkPayload {
 impl BenchmarkPayload {
     /// The runner's configuration (methods defaulting to every available one).
     pub fn config(&self, methods: &Methods) -> BenchConfig {
-        let mut config = BenchConfig {
-            methods: if self.methods.is_empty() {
-                methods.names().iter().map(|m| m.to_string()).collect()
-            } else {
-                self.methods.clone()
+        BenchConfig::from_request(
+            BenchRequest {
+                methods: self.methods.clone(),
+                alphas_deg: self.alphas.clone(),
+                grasps_per_sector: self.grasps_per_sector,
+                sectors: self.sectors.clone(),
+                seed: self.seed,
+                stage: self.stage,
             },
-            alphas_deg: self.alphas.clone(),
-            grasps_per_sector: self.grasps_per_sector,
-            sectors: if self.sectors.is_empty() {
-                (0..SECTOR_COUNT).collect()
-            } else {
-                self.sectors.clone()
-            },
-            seed: self.seed,
-            ..BenchConfig::default()
-        };
-        if let Some(stage) = self.stage {
-            config.eval.stage = stage;
-        }
-        config
+            &methods.names(),
+        )
     }
 
     fn run_name(&self, config: &BenchConfig) -> String {
@@ -335,7 +325,7 @@ mod tests {
         let c = p.config(&Methods::standard(None));
         assert_eq!(c.alphas_deg, DEFAULT_ALPHAS_DEG.to_vec());
         assert_eq!(c.grasps_per_sector, 200);
-        assert_eq!(c.sectors.len(), SECTOR_COUNT);
+        assert_eq!(c.sectors.len(), capgrasp_methods::sectors::SECTOR_COUNT);
         assert_eq!(c.methods, vec!["antipodal".to_string()]);
         assert!(
             serde_json::from_value::<BenchmarkPayload>(json!({"dataset": "d", "typo": 1})).is_err()

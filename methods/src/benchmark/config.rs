@@ -44,7 +44,47 @@ impl Default for BenchConfig {
     }
 }
 
+/// What a CLI run or a benchmark job asks for, before defaults are filled in.
+#[derive(Clone, Debug, Default)]
+pub struct BenchRequest {
+    /// Empty: every available method.
+    pub methods: Vec<String>,
+    pub alphas_deg: Vec<f64>,
+    pub grasps_per_sector: usize,
+    /// Empty: all sectors.
+    pub sectors: Vec<usize>,
+    pub seed: u64,
+    /// Replaces the simulator's default stage.
+    pub stage: Option<capgrasp_sim::Stage>,
+}
+
 impl BenchConfig {
+    /// The one place the CLI's and the job's requests become a configuration, so a
+    /// command line and a job payload with the same fields run the same units.
+    /// Not validated: call [`BenchConfig::validate`].
+    pub fn from_request(request: BenchRequest, available_methods: &[&str]) -> Self {
+        let mut config = BenchConfig {
+            methods: if request.methods.is_empty() {
+                available_methods.iter().map(|m| m.to_string()).collect()
+            } else {
+                request.methods
+            },
+            alphas_deg: request.alphas_deg,
+            grasps_per_sector: request.grasps_per_sector,
+            sectors: if request.sectors.is_empty() {
+                (0..SECTOR_COUNT).collect()
+            } else {
+                request.sectors
+            },
+            seed: request.seed,
+            ..BenchConfig::default()
+        };
+        if let Some(stage) = request.stage {
+            config.eval.stage = stage;
+        }
+        config
+    }
+
     pub fn validate(&self) -> Result<(), BenchError> {
         let bad = |m: String| Err(BenchError::BadInput(m));
         if self.methods.is_empty() {

@@ -17,7 +17,9 @@ pub mod record;
 pub mod runner;
 
 pub use aggregate::{CurveSummary, MethodAlphaRow, ObjectMethodRow, Summary, aggregate};
-pub use config::{BenchConfig, DEFAULT_ALPHAS_DEG, DEFAULT_GRASPS_PER_SECTOR, unit_seed};
+pub use config::{
+    BenchConfig, BenchRequest, DEFAULT_ALPHAS_DEG, DEFAULT_GRASPS_PER_SECTOR, unit_seed,
+};
 pub use discriminator::{DiscriminatorReport, discriminator_auc};
 pub use error::BenchError;
 pub use object::{

@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 use super::progress::ProgressTask;
 use capgrasp_methods::Registry;
 use capgrasp_methods::benchmark::{
-    self, BenchConfig, BenchError, CloudSource, DEFAULT_GRASPS_PER_SECTOR, ObjectPick, ResultsDir,
-    RunReport,
+    self, BenchConfig, BenchError, BenchRequest, CloudSource, DEFAULT_GRASPS_PER_SECTOR,
+    ObjectPick, ResultsDir, RunReport,
 };
 use capgrasp_methods::sectors::SECTOR_COUNT;
 use capgrasp_sim::Stage;
@@ -125,26 +125,17 @@ fn run_benchmark(args: RunArgs) -> Result<Report, CliError> {
         .clone()
         .unwrap_or_else(capgrasp_models::weights::default_weights_dir);
     let registry = Registry::standard(Some(&weights));
-    let methods = if args.methods.is_empty() {
-        registry.names().iter().map(|m| m.to_string()).collect()
-    } else {
-        args.methods.clone()
-    };
-    let mut config = BenchConfig {
-        methods,
-        alphas_deg: args.alphas.clone(),
-        grasps_per_sector: args.grasps_per_sector,
-        sectors: if args.sectors.is_empty() {
-            (0..SECTOR_COUNT).collect()
-        } else {
-            args.sectors.clone()
+    let config = BenchConfig::from_request(
+        BenchRequest {
+            methods: args.methods.clone(),
+            alphas_deg: args.alphas.clone(),
+            grasps_per_sector: args.grasps_per_sector,
+            sectors: args.sectors.clone(),
+            seed: args.seed,
+            stage: args.stage,
         },
-        seed: args.seed,
-        ..BenchConfig::default()
-    };
-    if let Some(stage) = args.stage {
-        config.eval.stage = stage;
-    }
+        &registry.names(),
+    );
     config.validate().map_err(to_cli)?;
     if args.objects == Some(0) {
         return Err(CliError::bad_input("--objects must be at least 1"));
