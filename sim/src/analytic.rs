@@ -417,6 +417,7 @@ fn close(
     pads: Pads,
     pose: &Pose,
     tolerance: f32,
+    grazing_cos: f32,
     normal_mode: ContactNormal,
 ) -> Option<Closing> {
     let mut hits = [Vec::new(), Vec::new()];
@@ -424,7 +425,7 @@ fn close(
         Pads::Raster(grid) => hits_by_raster(object, hand, grid, pose, &mut hits),
         Pads::Rays(origins) => hits_by_rays(object, hand, origins, pose, &mut hits),
     }
-    contacts_from_hits(hand, &hits, pose, tolerance, normal_mode)
+    contacts_from_hits(hand, &hits, pose, tolerance, grazing_cos, normal_mode)
 }
 
 /// Each pad's contact from its hits: the first hit, and the patch of hits within
@@ -434,13 +435,27 @@ fn contacts_from_hits(
     hits: &[Vec<Hit>; 2],
     pose: &Pose,
     tolerance: f32,
+    grazing_cos: f32,
     normal_mode: ContactNormal,
 ) -> Option<Closing> {
     let mut out: [Option<Contact>; 2] = [None, None];
     let mut dist = [0.0f32; 2];
     for (k, side) in [1.0f32, -1.0].into_iter().enumerate() {
         let dir = pose.rotation * Vector::new(-side, 0.0, 0.0);
-        let hits = &hits[k];
+        // A face almost parallel to the pad's motion does not stop the pad: the pad
+        // slides along it and pushes the object sideways until it meets a face it can
+        // press on. Such hits count only when the pad meets nothing else.
+        let grips: Vec<Hit>;
+        let hits = if hits[k].iter().any(|h| -h.2.dot(dir) < grazing_cos) {
+            grips = hits[k]
+                .iter()
+                .copied()
+                .filter(|h| -h.2.dot(dir) >= grazing_cos)
+                .collect();
+            if grips.is_empty() { &hits[k] } else { &grips }
+        } else {
+            &hits[k]
+        };
         let first = hits.iter().map(|h| h.0).fold(f32::INFINITY, f32::min);
         if !first.is_finite() {
             return None;
@@ -518,12 +533,14 @@ pub fn analyze(
         return result;
     }
     let tol = cfg.contact_tolerance as f32;
+    let grazing_cos = cfg.grazing_angle_deg.to_radians().cos() as f32;
     let Some(closing) = close(
         object,
         hand,
         Pads::Raster(&hand.grid),
         &pose,
         tol,
+        grazing_cos,
         cfg.contact_normal,
     ) else {
         return result;
@@ -603,6 +620,7 @@ pub fn analyze(
                 Pads::Rays(&hand.coarse_pads),
                 &p,
                 tol,
+                grazing_cos,
                 cfg.contact_normal,
             ) {
                 let axis = (grasp * local).rotation * Vector3::x();

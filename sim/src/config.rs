@@ -114,6 +114,12 @@ pub struct AnalyticConfig {
     /// columns, the pad is +-0.0105 wide); calibrated on ACRONYM's mug (see
     /// docs/simulation.md); 0.0105 or more keeps every flat-lying patch.
     pub filled_opening_max_offset: f64,
+    /// Ray hits on a face whose normal is more than this (degrees) from the closing
+    /// axis do not stop the pad when it has other hits: a face almost parallel to the
+    /// pad's motion lets the pad slide along it, pushing the object sideways, until the
+    /// pad meets a face it presses on. Default 78; 90 or more keeps every hit.
+    /// Chosen on ACRONYM's labels (see docs/simulation.md).
+    pub grazing_angle_deg: f64,
     /// How a pad's contact normal is taken from its patch of ray hits: `best`, the hit
     /// normal most aligned with the closing axis (a flat pad settles on an edge or a
     /// facet it straddles), or `mean`, the patch's mean normal. Default `best`.
@@ -128,7 +134,7 @@ pub struct AnalyticConfig {
     /// the first pad pushes and turns it by millimetres and degrees (ACRONYM records
     /// this motion during closing), so contacts that just miss the friction cone may
     /// settle into ones that hold. Values above 1 turn it off (the nominal test alone).
-    /// Default 0.5 (2 of the 4 copies), calibrated on ACRONYM's labels (see
+    /// Default 0.75 (3 of the 4 copies), calibrated on ACRONYM's labels (see
     /// docs/simulation.md).
     pub settle_min_fraction: f64,
     /// Narrowest closing width (m) treated as a real grasp: closing below it means the
@@ -148,9 +154,10 @@ impl Default for AnalyticConfig {
             min_pad_clearance: 0.004,
             filled_opening_min_patch: 0.26,
             filled_opening_max_offset: 0.005,
+            grazing_angle_deg: 78.0,
             contact_normal: ContactNormal::Best,
             quality_samples: 4,
-            settle_min_fraction: 0.5,
+            settle_min_fraction: 0.75,
             min_closing_width: 0.001,
         }
     }
@@ -321,6 +328,9 @@ impl EvalConfig {
         }
         if !(a.filled_opening_max_offset >= 0.0 && a.filled_opening_max_offset.is_finite()) {
             return bad("analytic.filled_opening_max_offset must be >= 0 m");
+        }
+        if !(a.grazing_angle_deg > 0.0 && a.grazing_angle_deg.is_finite()) {
+            return bad("analytic.grazing_angle_deg must be positive");
         }
         if !(a.settle_min_fraction >= 0.0 && a.settle_min_fraction.is_finite()) {
             return bad("analytic.settle_min_fraction must be a fraction >= 0");

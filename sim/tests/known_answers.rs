@@ -250,3 +250,36 @@ fn contacts_that_just_miss_the_friction_cone_settle() {
     let far = evaluate(&obj, &[g], &cfg, &Silent).unwrap();
     assert_eq!(far[0].verdict, Verdict::NoForceClosure, "{:?}", far[0]);
 }
+
+#[test]
+fn pad_slides_past_a_face_almost_parallel_to_its_motion() {
+    // A 4 cm box with a thin fin in front of its +x face, tilted 10 degrees from the
+    // closing axis: the upper rays of the +x pad meet the fin's face first (normal 80
+    // degrees from the axis, min mu 5.7), the rest the box's face. The pad slides along
+    // the fin and presses on the box's face.
+    let (mut v, mut t) =
+        capgrasp_sim::mesh::box_triangles(Point3::origin(), Vector3::new(0.02, 0.02, 0.02));
+    let (fv, ft) =
+        capgrasp_sim::mesh::box_triangles(Point3::origin(), Vector3::new(0.007, 0.012, 0.0005));
+    let tilt = nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), 10f64.to_radians());
+    let base = v.len() as u32;
+    v.extend(
+        fv.iter()
+            .map(|p| tilt * p + Vector3::new(0.026, 0.0, 0.0131)),
+    );
+    t.extend(ft.iter().map(|tri| tri.map(|i| i + base)));
+    let obj = ObjectMesh::new(v, t).unwrap();
+    let g = top_down(Vector3::zeros());
+    let mut cfg = config(Stage::Analytic);
+    cfg.analytic.settle_min_fraction = 2.0;
+    let out = evaluate(&obj, &[g], &cfg, &Silent).unwrap();
+    assert_eq!(out[0].verdict, Verdict::ForceClosure, "{:?}", out[0]);
+    assert!(out[0].min_mu.unwrap() < 0.05, "{:?}", out[0]);
+    let w = out[0].closing_width.unwrap();
+    assert!((w - 0.04).abs() < 0.002, "closing width {w}");
+    // Keeping every hit, the fin stops the pad.
+    cfg.analytic.grazing_angle_deg = 90.0;
+    let out = evaluate(&obj, &[g], &cfg, &Silent).unwrap();
+    assert_eq!(out[0].verdict, Verdict::NoForceClosure, "{:?}", out[0]);
+    assert!(out[0].min_mu.unwrap() > 3.0, "{:?}", out[0]);
+}
