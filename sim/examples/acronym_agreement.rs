@@ -53,6 +53,9 @@ fn main() {
             let path = std::path::Path::new(&dir).join(format!("{name}.json"));
             std::fs::write(&path, serde_json::to_string(&outcomes).unwrap())
                 .expect("write outcomes");
+            let path = std::path::Path::new(&dir).join(format!("{name}.labels.json"));
+            std::fs::write(&path, serde_json::to_string(&data.labels).unwrap())
+                .expect("write labels");
         }
         // Held-out check: even-indexed grasps vs odd-indexed ones (the few calibrated
         // parameters were chosen looking at both; agreement on each half shows how

@@ -177,9 +177,32 @@ pub enum ObjectShape {
     ConvexPieces,
 }
 
+/// What the object does while the fingers close (gravity is off then in any case).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClosingMode {
+    /// The object is a free, damped dynamic body while closing: the first pad pushes
+    /// it until the other arrives; with enough solver substeps it is barely moved,
+    /// as in FleX.
+    #[default]
+    Free,
+    /// The object is held in place until both fingers have stopped on it, then it
+    /// becomes dynamic under the squeeze: FleX's free object is barely pushed by its
+    /// fingers. Measured worse than `free` (mug 0.75 / table 0.76 against 0.90 / 0.79
+    /// on 400 grasps each, 16 substeps): released at the first touch, the object has
+    /// not settled between the pads and is squeezed out.
+    FixedUntilClosed,
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PhysicsConfig {
+    /// The object while closing. Default `free`.
+    pub closing_mode: ClosingMode,
+    /// The hand's colliders: ACRONYM's collision-mesh pieces as convex hulls (the
+    /// fingers narrow towards their tips) or the gripper boxes. Default `boxes`
+    /// ; `collision_mesh` agreed worse (measured in docs/simulation.md).
+    pub hand_shape: GripperShape,
     /// The object's collision shape. Default `convex_pieces`. With a local trimesh and an environment the
     /// convex pieces are added too (they alone touch the environment: rapier makes no
     /// contacts between two trimeshes).
@@ -189,12 +212,18 @@ pub struct PhysicsConfig {
     /// rapier's `length_unit`: the typical object size in metres (sets the allowed
     /// penetration and sleep thresholds). Default 0.1.
     pub length_unit: f64,
-    /// Solver iterations per step. Default 4.
+    /// Solver iterations per step (rapier's substeps). Default 16: the pads squeeze a
+    /// 13 g mug with 70 N, a stiff problem; with 4 the first pad's contact was so soft
+    /// and unconverged that it flung the object out before the other pad arrived
+    /// (ACRONYM mug agreement 0.52 with 4, 0.84 with 12, 0.88-0.90 with 16; 24 adds
+    /// little for 1.3x the time).
     pub solver_iterations: usize,
+    /// Constraint (PGS) iterations inside each substep. Default 1 (rapier's).
+    pub internal_iterations: usize,
     /// Natural frequency of rapier's soft contacts, Hz. Stiffer than rapier's default
-    /// (30) so that a 70 N squeeze does not push the pads into a light object. Default 240.
+    /// (30) so that a 70 N squeeze does not push the pads into a light object. Default 480.
     pub contact_frequency: f64,
-    /// Damping ratio of the soft contacts. Default 10 (rapier's).
+    /// Damping ratio of the soft contacts. Default 5 (rapier's is 10).
     pub contact_damping_ratio: f64,
     /// Grip force per finger, N. Default 70 (Franka's continuous force).
     pub grip_force: f64,
@@ -212,7 +241,9 @@ pub struct PhysicsConfig {
     pub close_time: f64,
     /// Object density, kg/m^3. Default 150 (ACRONYM).
     pub density: f64,
-    /// Friction coefficient of object and fingers. Default 1.0 (ACRONYM).
+    /// Friction coefficient of object and fingers. Default 0.5: ACRONYM's FleX used 1.0,
+    /// but with box fingers on convex pieces 1.0 holds grasps FleX loses (chosen on
+    /// the even half of the ACRONYM examples: table 0.75 with 1.0, 0.77 with 0.5).
     pub friction: f64,
     /// Mass of each finger, kg. Default 0.05.
     pub finger_mass: f64,
@@ -243,19 +274,22 @@ pub struct PhysicsConfig {
 impl Default for PhysicsConfig {
     fn default() -> Self {
         Self {
+            closing_mode: ClosingMode::Free,
+            hand_shape: GripperShape::Boxes,
             object_shape: ObjectShape::ConvexPieces,
             dt: 1.0 / 240.0,
             length_unit: 0.1,
-            solver_iterations: 4,
-            contact_frequency: 240.0,
-            contact_damping_ratio: 10.0,
+            solver_iterations: 16,
+            internal_iterations: 1,
+            contact_frequency: 480.0,
+            contact_damping_ratio: 5.0,
             grip_force: 70.0,
             closing_speed: 0.1,
             hold_stiffness: 20000.0,
             closing_damping: 100.0,
             close_time: 0.5,
             density: 150.0,
-            friction: 1.0,
+            friction: 0.5,
             finger_mass: 0.05,
             gravity: GravityMode::default(),
             hold_time: 0.1,
@@ -380,6 +414,9 @@ impl EvalConfig {
         }
         if p.solver_iterations == 0 || p.solver_iterations > 64 {
             return bad("physics.solver_iterations must be in 1..=64");
+        }
+        if p.internal_iterations == 0 || p.internal_iterations > 64 {
+            return bad("physics.internal_iterations must be in 1..=64");
         }
         let total = p.close_time + p.hold_time + p.shake_linear_time + p.shake_angular_time;
         if total / p.dt > 1e5 {

@@ -24,7 +24,7 @@ mod obb;
 pub mod physics;
 
 pub use agreement::{Agreement, Confusion};
-pub use config::{EvalConfig, GravityMode, Stage};
+pub use config::{ClosingMode, EvalConfig, GravityMode, Stage};
 pub use error::SimError;
 pub use evaluate::{Outcome, Verdict, evaluate};
 pub use mesh::{Environment, ObjectMesh};

@@ -8,8 +8,9 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{GravityMode, ObjectShape, PhysicsConfig};
+use crate::config::{ClosingMode, GravityMode, GripperShape, ObjectShape, PhysicsConfig};
 use crate::convert;
+use crate::hand_mesh;
 use crate::mesh::{Environment, ObjectMesh};
 
 /// How the object moved, as ACRONYM reports it (m and rad).
@@ -132,6 +133,7 @@ impl World {
         w.integration_parameters.dt = cfg.dt as f32;
         w.integration_parameters.length_unit = cfg.length_unit as f32;
         w.integration_parameters.num_solver_iterations = cfg.solver_iterations;
+        w.integration_parameters.num_internal_pgs_iterations = cfg.internal_iterations;
         // rapier's automatic CCD sweeps fast dynamic bodies against fixed colliders only
         // (no body here asks for more), and building each sweep computes every convex
         // piece's mass properties: without an environment it is pure cost (a third of
@@ -150,18 +152,31 @@ impl World {
             .bodies
             .insert(RigidBodyBuilder::kinematic_position_based().pose(hand_pose));
         let palm = &gripper.palm;
-        let palm_collider = ColliderBuilder::cuboid(
-            palm.half_extents[0] as f32,
-            palm.half_extents[1] as f32,
-            palm.half_extents[2] as f32,
-        )
-        .translation(Vector::new(
-            palm.center[0] as f32,
-            palm.center[1] as f32,
-            palm.center[2] as f32,
-        ))
-        .friction(cfg.friction as f32)
-        .collision_groups(hand_groups);
+        // ACRONYM's collision-mesh pieces (hulls about each body's origin), or boxes.
+        let pieces = match cfg.hand_shape {
+            GripperShape::CollisionMesh => hand_mesh::pieces_for(gripper),
+            GripperShape::Boxes => None,
+        };
+        let hull = |points: &[Vector], origin: Vector| {
+            let local: Vec<Vector> = points.iter().map(|p| *p - origin).collect();
+            ColliderBuilder::convex_hull(&local)
+        };
+        let palm_collider = pieces
+            .and_then(|p| hull(&p.palm, Vector::ZERO))
+            .unwrap_or_else(|| {
+                ColliderBuilder::cuboid(
+                    palm.half_extents[0] as f32,
+                    palm.half_extents[1] as f32,
+                    palm.half_extents[2] as f32,
+                )
+                .translation(Vector::new(
+                    palm.center[0] as f32,
+                    palm.center[1] as f32,
+                    palm.center[2] as f32,
+                ))
+            })
+            .friction(cfg.friction as f32)
+            .collision_groups(hand_groups);
         w.colliders
             .insert_with_parent(palm_collider, hand, &mut w.bodies);
 
@@ -170,9 +185,7 @@ impl World {
         let mut finger_colliders = [ColliderHandle::invalid(); 2];
         let f = &gripper.finger;
         let open = gripper.max_opening;
-        // The closing force of a velocity motor saturates at max force once the finger
-        // stops; the gain only has to make it saturate quickly.
-        let gain = (cfg.grip_force / cfg.closing_speed * 20.0) as f32;
+        let gain = closing_gain(cfg);
         for (k, side) in [1.0f64, -1.0].into_iter().enumerate() {
             let b = gripper.finger_box(side, open);
             let local = Vector::new(b.center[0] as f32, b.center[1] as f32, b.center[2] as f32);
@@ -181,14 +194,25 @@ impl World {
                 .gravity_scale(0.0)
                 .can_sleep(false);
             let fh = w.bodies.insert(body);
-            let c = ColliderBuilder::cuboid(
-                b.half_extents[0] as f32,
-                b.half_extents[1] as f32,
-                b.half_extents[2] as f32,
-            )
-            .mass(cfg.finger_mass as f32)
-            .friction(cfg.friction as f32)
-            .collision_groups(hand_groups);
+            let c = pieces
+                .and_then(|p| {
+                    let points = if side > 0.0 {
+                        &p.finger_plus
+                    } else {
+                        &p.finger_minus
+                    };
+                    hull(points, local)
+                })
+                .unwrap_or_else(|| {
+                    ColliderBuilder::cuboid(
+                        b.half_extents[0] as f32,
+                        b.half_extents[1] as f32,
+                        b.half_extents[2] as f32,
+                    )
+                })
+                .mass(cfg.finger_mass as f32)
+                .friction(cfg.friction as f32)
+                .collision_groups(hand_groups);
             finger_colliders[k] = w.colliders.insert_with_parent(c, fh, &mut w.bodies);
             // Joint coordinate: the finger centre's x in the hand frame.
             let outer = (open / 2.0 + f.thickness / 2.0) as f32;
@@ -223,6 +247,10 @@ impl World {
             .angular_damping(cfg.closing_damping as f32);
         if let Some(mass) = mesh_mass {
             body = body.additional_mass_properties(mass);
+        }
+        // Held in place while closing (see `ClosingMode`); made dynamic once closed.
+        if cfg.closing_mode == ClosingMode::FixedUntilClosed {
+            body.body_type = RigidBodyType::Fixed;
         }
         let object_body = w.bodies.insert(body);
         let object_groups = InteractionGroups::new(
@@ -289,6 +317,10 @@ impl World {
                 ));
             w.colliders.insert_with_parent(c, fixed, &mut w.bodies);
         }
+        // Mass properties now, not at the first step: the closing motion is measured
+        // from the centre of mass before it.
+        let colliders = &w.colliders;
+        w.bodies[object_body].recompute_mass_properties_from_colliders(colliders);
         Self {
             w,
             hand,
@@ -324,6 +356,31 @@ impl World {
         }
     }
 
+    /// The finger stops where it is: its motor holds zero velocity with the closing
+    /// gain, so it neither pushes into the held object nor backs off.
+    fn stop_finger(&mut self, k: usize, cfg: &PhysicsConfig) {
+        if let Some(j) = self.w.impulse_joints.get_mut(self.joints[k], true) {
+            j.data
+                .set_motor_velocity(JointAxis::LinX, 0.0, closing_gain(cfg));
+        }
+        self.w.bodies[self.fingers[k]].set_linvel(Vector::ZERO, true);
+    }
+
+    /// Both fingers touch the held object: it becomes a (damped) dynamic body and the
+    /// fingers close on it again with the grip force, so it settles between the pads.
+    fn release_object(&mut self, cfg: &PhysicsConfig) {
+        self.w.bodies[self.object].set_body_type(RigidBodyType::Dynamic, true);
+        for (k, side) in [1.0f64, -1.0].into_iter().enumerate() {
+            if let Some(j) = self.w.impulse_joints.get_mut(self.joints[k], true) {
+                j.data.set_motor_velocity(
+                    JointAxis::LinX,
+                    (-side * cfg.closing_speed) as f32,
+                    closing_gain(cfg),
+                );
+            }
+        }
+    }
+
     fn touches(&self, finger: usize) -> bool {
         let fc = self.finger_colliders[finger];
         self.object_colliders.iter().any(|oc| {
@@ -338,8 +395,12 @@ impl World {
         *self.w.bodies[h].position()
     }
 
+    /// From the pose and the local centre of mass: a fixed body's world centre of mass
+    /// is not kept up to date.
     fn object_com(&self) -> Vector {
-        self.w.bodies[self.object].center_of_mass()
+        let b = &self.w.bodies[self.object];
+        b.position()
+            .transform_point(b.mass_properties().local_mprops.local_com)
     }
 
     /// Distance between the pads, from the finger bodies in the hand frame.
@@ -359,6 +420,12 @@ impl World {
             object: PoseRecord::from_pose(&self.pose(self.object)),
         }
     }
+}
+
+/// Gain of the closing velocity motors. The closing force saturates at max force once
+/// the finger stops; the gain only has to make it saturate quickly.
+fn closing_gain(cfg: &PhysicsConfig) -> f32 {
+    (cfg.grip_force / cfg.closing_speed * 20.0) as f32
 }
 
 /// The region (object frame) the hand can touch during the protocol: the fingers' and
@@ -452,17 +519,41 @@ pub fn simulate(
     let start_com = world.object_com();
     let close_steps = (cfg.close_time / dt).ceil() as usize;
     let mut still = 0usize;
+    let mut fixed = cfg.closing_mode == ClosingMode::FixedUntilClosed;
+    let mut stopped = [false; 2];
+    let mut released_at = 0usize;
     for i in 0..close_steps {
         record_frame(&world, steps, t, Phase::Close, &mut frames);
         world.w.step();
         steps += 1;
         t += dt;
+        if fixed {
+            // Each finger stops where it first touches the held object (no pushing into
+            // it); once both have, the object is released and the fingers close on it.
+            for (k, done) in stopped.iter_mut().enumerate() {
+                if !*done && world.touches(k) {
+                    *done = true;
+                    world.stop_finger(k, cfg);
+                }
+            }
+            if stopped[0] && stopped[1] {
+                world.release_object(cfg);
+                fixed = false;
+                released_at = i;
+                still = 0;
+                continue;
+            }
+        }
         let hand = world.pose(world.hand);
         let moving = world.fingers.iter().any(|f| {
             let v = world.w.bodies[*f].linvel();
             hand.rotation.inverse().mul_vec3(v).x.abs() > 0.002
         });
-        still = if moving || i < 5 { 0 } else { still + 1 };
+        still = if moving || i < released_at + 5 {
+            0
+        } else {
+            still + 1
+        };
         if still >= 6 {
             break;
         }
