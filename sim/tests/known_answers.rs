@@ -283,3 +283,26 @@ fn pad_slides_past_a_face_almost_parallel_to_its_motion() {
     assert_eq!(out[0].verdict, Verdict::NoForceClosure, "{:?}", out[0]);
     assert!(out[0].min_mu.unwrap() > 3.0, "{:?}", out[0]);
 }
+
+#[test]
+fn light_plate_met_off_centre_is_pushed_not_flung() {
+    // A 13 g plate, 3 mm thick (a mug's wall), 15 mm off the grasp centre: the +x pad
+    // reaches it first and must push it to the other pad, not throw it (FleX's free
+    // object is barely pushed; with too few solver substeps the first pad's impact
+    // flung such objects out of the hand).
+    let offset = 0.015;
+    let plate = ObjectMesh::cuboid(
+        Point3::new(offset, 0.0, 0.0),
+        Vector3::new(0.0015, 0.03, 0.02),
+    )
+    .unwrap();
+    let mut cfg = config(Stage::Physics);
+    cfg.physics.density = 0.013 / (0.003 * 0.06 * 0.04);
+    let out = evaluate(&plate, &[top_down(Vector3::zeros())], &cfg, &Silent).unwrap();
+    let o = &out[0];
+    assert_eq!(o.verdict, Verdict::Held, "{o:?}");
+    let moved = o.object_motion.unwrap().closing_linear;
+    assert!(moved < offset + 0.005, "pushed {moved} m while closing");
+    let w = o.closing_width.unwrap();
+    assert!((w - 0.003).abs() < 0.002, "closing width {w}");
+}
