@@ -6,7 +6,8 @@
 //!
 //! The objects are the held-out objects left out by `--objects 20 --pick spread` (the
 //! benchmark's test set). VARIANTS.json is a list of `{"name", "refine":
-//! "none|constrained|unconstrained|gradient", "config": {RefineConfig fields}}`. Per
+//! "none|constrained|unconstrained|gradient", "config": {RefineConfig fields},
+//! "smoothing": {ScoreSmoothing fields} (absent: the plain score)}`. Per
 //! variant it prints the success rate of all grasps and of each unit's 10 best-scored
 //! grasps (the benchmark's figures), the mean score, and the mean within-unit ROC AUC
 //! of the score against simulated success.
@@ -16,7 +17,7 @@ use std::path::PathBuf;
 use capgrasp_methods::benchmark::{CloudSource, ObjectPick, load_held_out, pick_indices};
 use capgrasp_methods::sectors::sectors;
 use capgrasp_models::geometry::Cone;
-use capgrasp_models::refine::RefineConfig;
+use capgrasp_models::refine::{RefineConfig, ScoreSmoothing};
 use capgrasp_models::sampler::{RefineMode, Sampler};
 use capgrasp_models::task::Silent as NoTask;
 use nalgebra::Vector3;
@@ -28,6 +29,9 @@ struct Variant {
     refine: String,
     #[serde(default)]
     config: serde_json::Value,
+    /// How grasps are scored after refinement; absent: the plain score.
+    #[serde(default)]
+    smoothing: Option<ScoreSmoothing>,
 }
 
 /// ROC AUC of `score` for `success` (0.5 for ties), None when one class is empty.
@@ -98,6 +102,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
         sampler.refine = serde_json::from_value(cfg)?;
+        sampler.smoothing = v.smoothing.clone().unwrap_or_else(ScoreSmoothing::none);
         let (mut succ, mut total, mut top_s, mut top_n) = (0usize, 0usize, 0usize, 0usize);
         let (mut score_sum, mut aucs) = (0f64, Vec::new());
         let t0 = std::time::Instant::now();
@@ -117,13 +122,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     e.seed = seed;
                     let sim = capgrasp_sim::evaluate(&obj.mesh, &in_object, &e, &NoTask)
                         .map_err(|_| "cancelled")?;
-                    // out.grasps is sorted best first.
-                    let pairs: Vec<(f32, bool)> = out
-                        .grasps
+                    let scores: Vec<f32> = out.grasps.iter().map(|g| g.score).collect();
+                    let mut pairs: Vec<(f32, bool)> = scores
                         .iter()
                         .zip(&sim)
-                        .map(|(g, s)| (g.score, s.success))
+                        .map(|(s, o)| (*s, o.success))
                         .collect();
+                    pairs.sort_by(|a, b| b.0.total_cmp(&a.0));
                     succ += pairs.iter().filter(|p| p.1).count();
                     total += pairs.len();
                     top_s += pairs.iter().take(10).filter(|p| p.1).count();

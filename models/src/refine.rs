@@ -208,6 +208,87 @@ pub struct Refined {
     pub score: f32,
 }
 
+/// The score a grasp is ranked by: D averaged over the grasp and `copies` random
+/// perturbations of it (translation U(-t, t) per axis, rotation U(0, r) about the grasp
+/// centre). The discriminator's output is rough at the millimetre scale, so one
+/// evaluation ranks grasps of one cone poorly and the best state of a refinement chain
+/// is mostly the one whose error happened to be largest; the local mean estimates the
+/// success probability under small pose errors and is not inflated by the search.
+/// `copies: 0` is the plain score.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ScoreSmoothing {
+    pub copies: usize,
+    pub translation: f64,
+    pub rotation: f64,
+}
+
+impl Default for ScoreSmoothing {
+    /// Chosen on the held-out objects the benchmark does not use (see docs/models.md).
+    fn default() -> Self {
+        Self {
+            copies: 8,
+            translation: 0.01,
+            rotation: 0.1,
+        }
+    }
+}
+
+impl ScoreSmoothing {
+    /// No smoothing: each grasp's own D.
+    pub fn none() -> Self {
+        Self {
+            copies: 0,
+            ..Self::default()
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let ok = |v: f64| v.is_finite() && v >= 0.0;
+        if !ok(self.translation) || !ok(self.rotation) || self.copies > 64 {
+            return Err(ModelError::BadConfig(format!(
+                "score smoothing needs copies <= 64 and finite translation, rotation >= 0, got {self:?}"
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// [`ScoreSmoothing`] scores of `grasps`, `chunk` grasps per forward pass. Deterministic
+/// for a seed.
+pub fn smoothed_scores(
+    scorer: &GraspScorer<'_>,
+    grasps: &[Grasp],
+    smoothing: &ScoreSmoothing,
+    seed: u64,
+    chunk: usize,
+) -> Result<Vec<f32>, ModelError> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let copies = smoothing.copies;
+    // Each grasp followed by its copies, so one chunk holds whole groups where it can.
+    let mut all = Vec::with_capacity(grasps.len() * (copies + 1));
+    for g in grasps {
+        all.push(*g);
+        for _ in 0..copies {
+            let dt = Vector3::new(
+                rng.random_range(-smoothing.translation..=smoothing.translation),
+                rng.random_range(-smoothing.translation..=smoothing.translation),
+                rng.random_range(-smoothing.translation..=smoothing.translation),
+            );
+            let r = rotate_about_centre(g, &random_rotation(&mut rng, smoothing.rotation));
+            all.push(Grasp::new(r.rotation, r.position + dt));
+        }
+    }
+    let mut scores = Vec::with_capacity(all.len());
+    for part in all.chunks(chunk.max(1)) {
+        scores.extend(scorer.scores(part)?);
+    }
+    Ok(scores
+        .chunks(copies + 1)
+        .map(|group| group.iter().sum::<f32>() / group.len() as f32)
+        .collect())
+}
+
 fn random_rotation<R: Rng>(rng: &mut R, max_angle: f64) -> UnitQuaternion<f64> {
     let z: f64 = rng.random_range(-1.0..=1.0);
     let phi = rng.random::<f64>() * std::f64::consts::TAU;

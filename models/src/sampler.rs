@@ -23,7 +23,10 @@ use crate::error::ModelError;
 use crate::geometry::{ApproachSpace, Cone, Grasp};
 use crate::nets::cvae::Conditioning;
 use crate::nets::{BatchGrouping, Cvae, Discriminator, GroupingSample};
-use crate::refine::{GraspScorer, RefineConfig, gradient_ascent, metropolis_hastings};
+use crate::refine::{
+    GraspScorer, RefineConfig, ScoreSmoothing, gradient_ascent, metropolis_hastings,
+    project_into_cone, smoothed_scores,
+};
 use crate::task::Task;
 use crate::weights;
 
@@ -82,6 +85,8 @@ pub struct Sampler {
     discriminator: Discriminator,
     device: Device,
     pub refine: RefineConfig,
+    /// How the returned grasps are scored (and so ranked), after any refinement.
+    pub smoothing: ScoreSmoothing,
     /// The largest alpha seen in training (radians); wider cones condition on it.
     pub alpha_max: f64,
     /// Which weights these are: the first 12 hex digits of the SHA-256 of the CVAE's and
@@ -121,6 +126,7 @@ impl Sampler {
             discriminator,
             device,
             refine: RefineConfig::default(),
+            smoothing: ScoreSmoothing::default(),
             alpha_max: std::f64::consts::FRAC_PI_2,
             fingerprint: String::new(),
         }
@@ -226,23 +232,47 @@ impl Sampler {
             from: 0.5,
             to: 0.95,
         };
+        let smoothed = |grasps: &[Grasp], salt: u64| {
+            smoothed_scores(&scorer, grasps, &self.smoothing, seed ^ salt, CHUNK)
+        };
+        // Every method's grasps are ranked by the same (smoothed) score, refined or not.
         let refined: Vec<(Grasp, f32)> = match refine {
             RefineMode::None => {
-                let s = chunked_scores(&scorer, &approach)?;
+                let s = smoothed(&approach, 0x5c0e)?;
                 approach.into_iter().zip(s).collect()
             }
-            RefineMode::Unconstrained | RefineMode::Constrained => {
-                let c = (refine == RefineMode::Constrained).then_some(&cone_a);
-                metropolis_hastings(&scorer, &approach, c, &self.refine, seed ^ 0x5eed, &sub)?
+            RefineMode::Unconstrained | RefineMode::Constrained | RefineMode::Gradient => {
+                let c = (refine != RefineMode::Unconstrained).then_some(&cone_a);
+                let chains = if refine == RefineMode::Gradient {
+                    gradient_ascent(&scorer, &approach, c, &self.refine, &sub)?
+                } else {
+                    metropolis_hastings(&scorer, &approach, c, &self.refine, seed ^ 0x5eed, &sub)?
+                };
+                let ends: Vec<Grasp> = chains.into_iter().map(|r| r.grasp).collect();
+                // "Keep the best", judged by the ranking score: the chain picked its best
+                // state by single evaluations of D, whose errors its search seeks out, so
+                // a start (moved into the cone where the chain was) that scores higher
+                // under the smoothed score is kept instead.
+                let starts: Vec<Grasp> = match c {
+                    Some(cone) => approach
+                        .iter()
+                        .map(|g| project_into_cone(g, cone))
+                        .collect(),
+                    None => approach,
+                };
+                // The same jitter for both (common random numbers): an unmoved grasp ties and a
+                // moved one is compared on equal terms.
+                let (end_s, start_s) = (smoothed(&ends, 0x5c0e)?, smoothed(&starts, 0x5c0e)?);
+                let kept: Vec<Grasp> = ends
                     .into_iter()
-                    .map(|r| (r.grasp, r.score))
-                    .collect()
-            }
-            RefineMode::Gradient => {
-                gradient_ascent(&scorer, &approach, Some(&cone_a), &self.refine, &sub)?
-                    .into_iter()
-                    .map(|r| (r.grasp, r.score))
-                    .collect()
+                    .zip(end_s)
+                    .zip(starts.into_iter().zip(start_s))
+                    .map(|(end, start)| if end.1 >= start.1 { end.0 } else { start.0 })
+                    .collect();
+                // Ranked by a fresh jitter: the one that chose is biased towards its own
+                // errors (the larger of two noisy numbers).
+                let s = smoothed(&kept, 0x5c10)?;
+                kept.into_iter().zip(s).collect()
             }
         };
         let mut grasps: Vec<ScoredGrasp> = refined
@@ -414,6 +444,27 @@ impl Sampler {
             device: &self.device,
         };
         chunked_scores(&scorer, &approach)
+    }
+
+    /// [`Sampler::scores_in_cone`] through [`Sampler::smoothing`]: the scores grasps are
+    /// ranked by when sampled or refined, for measuring that ranking.
+    pub fn ranking_scores_in_cone(
+        &self,
+        cloud: &[Point3<f32>],
+        cone: &Cone,
+        grasps: &[Grasp],
+        seed: u64,
+    ) -> Result<Vec<f32>, ModelError> {
+        self.smoothing.validate()?;
+        let (space, disc_cloud, approach) = self.to_approach_space(cloud, cone, grasps)?;
+        let disc_points = disc_cloud.in_approach_space(&space);
+        let scorer = GraspScorer {
+            discriminator: &self.discriminator,
+            cloud: &disc_points,
+            grouping: &disc_cloud.grouping,
+            device: &self.device,
+        };
+        smoothed_scores(&scorer, &approach, &self.smoothing, seed ^ 0x5c0e, CHUNK)
     }
 
     /// Caller-frame grasps on `cloud` as the discriminator sees them: the cone's approach

@@ -6,7 +6,8 @@ mod common;
 use candle_core::Device;
 use capgrasp_models::conditioning::PreparedCloud;
 use capgrasp_models::refine::{
-    GraspScorer, RefineConfig, gradient_ascent, metropolis_hastings, project_into_cone,
+    GraspScorer, RefineConfig, ScoreSmoothing, gradient_ascent, metropolis_hastings,
+    project_into_cone, smoothed_scores,
 };
 use capgrasp_models::task::Silent;
 use capgrasp_models::weights::{self, build_cvae, build_discriminator};
@@ -197,4 +198,106 @@ fn loaded_weights_carry_a_fingerprint_of_their_files() {
     .unwrap();
     weights::save_varmap(&vm, &dir.path().join(weights::DISCRIMINATOR_WEIGHTS)).unwrap();
     assert_ne!(Sampler::load(dir.path()).unwrap().fingerprint, a);
+}
+
+#[test]
+fn smoothed_scores_average_the_grasp_and_its_copies() {
+    let dev = Device::Cpu;
+    let (disc, _vm) = build_discriminator(&tiny_discriminator(), &dev).unwrap();
+    let prepared =
+        PreparedCloud::new(&tiny_backbone(), &box_cloud(Vector3::zeros(), 200, 3)).unwrap();
+    let scorer = GraspScorer {
+        discriminator: &disc,
+        cloud: &prepared.points,
+        grouping: &prepared.grouping,
+        device: &dev,
+    };
+    let grasps: Vec<_> = (0..7)
+        .map(|i| {
+            grasp_towards(
+                Vector3::new(0.1 * i as f64, -1.0, 0.2),
+                Vector3::new(0.0, 0.01 * i as f64, 0.0),
+                0.3 * i as f64,
+            )
+        })
+        .collect();
+    let plain = scorer.scores(&grasps).unwrap();
+    // No copies: the plain scores (batched in other chunks: equal up to rounding).
+    let none = smoothed_scores(&scorer, &grasps, &ScoreSmoothing::none(), 5, 3).unwrap();
+    for (a, b) in none.iter().zip(&plain) {
+        assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+    }
+    // Zero-size jitter: copies equal the grasp, so the mean is its score.
+    let still = ScoreSmoothing {
+        copies: 4,
+        translation: 0.0,
+        rotation: 0.0,
+    };
+    let same = smoothed_scores(&scorer, &grasps, &still, 5, 4).unwrap();
+    for (a, b) in same.iter().zip(&plain) {
+        assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+    }
+    // Real jitter: deterministic for a seed, independent of the chunk size, and not
+    // the plain score.
+    let s = ScoreSmoothing::default();
+    let a = smoothed_scores(&scorer, &grasps, &s, 5, 256).unwrap();
+    let b = smoothed_scores(&scorer, &grasps, &s, 5, 5).unwrap();
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() < 1e-5);
+    }
+    assert!(a.iter().zip(&plain).any(|(x, y)| (x - y).abs() > 1e-6));
+    assert!(
+        ScoreSmoothing {
+            copies: 65,
+            ..s.clone()
+        }
+        .validate()
+        .is_err()
+    );
+    assert!(
+        ScoreSmoothing {
+            translation: f64::NAN,
+            ..s
+        }
+        .validate()
+        .is_err()
+    );
+}
+
+#[test]
+fn refinement_keeps_the_start_when_it_ranks_higher() {
+    // The ranking score decides "keep the best", with the same jitter for a chain's end
+    // and its (projected) start, so each refined grasp scores at least its start: with
+    // zero steps nothing changes, with steps the mean score cannot drop.
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = save_random_weights(dir.path());
+    let cloud = box_cloud(Vector3::new(0.0, 0.0, 0.4), 400, 8);
+    let cone = Cone::from_degrees(Vector3::new(0.0, 0.0, -1.0), 40.0).unwrap();
+    let plain = s
+        .sample(&cloud, &cone, 16, RefineMode::None, 3, &Silent)
+        .unwrap();
+    s.refine.mh_steps = 0;
+    let unmoved = s
+        .sample(&cloud, &cone, 16, RefineMode::Constrained, 3, &Silent)
+        .unwrap();
+    // Starts already in the cone and no steps: the same grasps with the same scores.
+    let in_cone: Vec<_> = plain.grasps.iter().filter(|g| g.in_cone).collect();
+    for g in &in_cone {
+        assert!(
+            unmoved
+                .grasps
+                .iter()
+                .any(|u| u.grasp == g.grasp && u.score == g.score),
+            "an in-cone start changed without refinement steps"
+        );
+    }
+    s.refine.mh_steps = 10;
+    let refined = s
+        .sample(&cloud, &cone, 16, RefineMode::Constrained, 3, &Silent)
+        .unwrap();
+    let mean = |o: &capgrasp_models::SampleOutput| {
+        o.grasps.iter().map(|g| f64::from(g.score)).sum::<f64>() / o.grasps.len() as f64
+    };
+    assert!(mean(&refined) >= mean(&unmoved) - 1e-6);
+    assert_eq!(refined.kept_ratio, 1.0);
 }

@@ -21,7 +21,10 @@ use serde_json::{Value, json};
 use capgrasp_methods::method::{DEFAULT_CLOUD_POINTS, ObjectInput};
 use capgrasp_models::conditioning::PreparedCloud;
 use capgrasp_models::nets::Discriminator;
-use capgrasp_models::refine::{GraspScorer, RefineConfig, gradient_ascent, metropolis_hastings};
+use capgrasp_models::refine::{
+    GraspScorer, RefineConfig, ScoreSmoothing, gradient_ascent, metropolis_hastings,
+    smoothed_scores,
+};
 use capgrasp_models::task::Task;
 use capgrasp_models::{ApproachSpace, Cone, Grasp, ModelError, weights};
 use capgrasp_store::constraints::{self, Frame};
@@ -294,8 +297,12 @@ impl JobKind for Refine {
                 from: 0.05 + 0.95 * k as f64 / chunks as f64,
                 to: 0.05 + 0.95 * (k + 1) as f64 / chunks as f64,
             };
-            let outcome = scorer.scores(chunk).and_then(|scores| {
+            // Scored before and after as the sampler scores its own grasps (smoothed), so
+            // the means compare like with like and not the chain's inflated best.
+            let smoothing = ScoreSmoothing::default();
+            let outcome = (|| {
                 let seed = p.seed ^ 0x5eed ^ (k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+                let scores = smoothed_scores(&scorer, chunk, &smoothing, seed ^ 0x5c0e, CHUNK)?;
                 let out = match p.mode {
                     RefineMode::Constrained => {
                         metropolis_hastings(&scorer, chunk, Some(&cone_a), &config, seed, &task)
@@ -307,8 +314,10 @@ impl JobKind for Refine {
                         gradient_ascent(&scorer, chunk, Some(&cone_a), &config, &task)
                     }
                 }?;
-                Ok((scores, out))
-            });
+                let grasps: Vec<Grasp> = out.iter().map(|r| r.grasp).collect();
+                let after = smoothed_scores(&scorer, &grasps, &smoothing, seed ^ 0x5c0f, CHUNK)?;
+                Ok((scores, grasps.into_iter().zip(after).collect::<Vec<_>>()))
+            })();
             match outcome {
                 Ok((scores, out)) => {
                     before.extend(scores);
@@ -322,18 +331,18 @@ impl JobKind for Refine {
 
         let grasps: Vec<NewGrasp> = refined
             .iter()
-            .map(|r| {
-                let g = prepared.grasp_from_approach(&space, &r.grasp);
+            .map(|(grasp, score)| {
+                let g = prepared.grasp_from_approach(&space, grasp);
                 let v = g.approach();
                 NewGrasp {
-                    score: Some(f64::from(r.score)),
+                    score: Some(f64::from(*score)),
                     in_cone: Some(cone.contains(&v)),
                     cone_angle_deg: Some(cone.angle_to(&v).to_degrees()),
                     ..NewGrasp::from_pose(&g)
                 }
             })
             .collect();
-        let after: Vec<f32> = refined.iter().map(|r| r.score).collect();
+        let after: Vec<f32> = refined.iter().map(|(_, s)| *s).collect();
         let (mean_before, mean_after) = (mean(&before), mean(&after));
         let axis = cone.axis();
         Ok(Refined {

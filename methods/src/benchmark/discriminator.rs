@@ -24,8 +24,12 @@ pub struct DiscriminatorReport {
     pub objects: usize,
     pub grasps: usize,
     pub successes: usize,
-    /// ROC AUC of the scores against the simulator's labels; `None` with one class only.
+    /// ROC AUC of the network's scores against the simulator's labels; `None` with one
+    /// class only.
     pub auc: Option<f64>,
+    /// ROC AUC of the scores grasps are ranked by (the network's output smoothed over
+    /// small pose perturbations, [`Sampler::smoothing`]).
+    pub ranking_auc: Option<f64>,
     /// Accuracy at the 0.5 threshold.
     pub accuracy: f64,
     /// Per object: name, grasps, AUC.
@@ -59,7 +63,7 @@ pub fn discriminator_auc(
         .iter()
         .map(|s| Unit::new_normalize(Vector3::from(s.centre)))
         .collect();
-    let (mut all_scores, mut all_labels) = (Vec::new(), Vec::new());
+    let (mut all_scores, mut all_labels, mut all_ranking) = (Vec::new(), Vec::new(), Vec::new());
     let mut per_object = Vec::with_capacity(entries.len());
     for (i, entry) in entries.iter().enumerate() {
         task.checkpoint(
@@ -82,6 +86,7 @@ pub fn discriminator_auc(
             by_sector[sector_of(&g.approach())].push(k);
         }
         let mut scores = vec![0f32; labelled.len()];
+        let mut ranking = vec![0f32; labelled.len()];
         for (sector, members) in by_sector.iter().enumerate() {
             if members.is_empty() {
                 continue;
@@ -95,10 +100,17 @@ pub fn discriminator_auc(
             for (&k, v) in members.iter().zip(s) {
                 scores[k] = v;
             }
+            let r = sampler
+                .ranking_scores_in_cone(&view.cloud, &cone, &grasps, sector as u64)
+                .map_err(|e| BenchError::BadInput(format!("object {}: {e}", entry.name)))?;
+            for (&k, v) in members.iter().zip(r) {
+                ranking[k] = v;
+            }
         }
         let labels: Vec<bool> = labelled.iter().map(|(_, l)| *l).collect();
         per_object.push((entry.name.clone(), labels.len(), roc_auc(&scores, &labels)));
         all_scores.extend(scores);
+        all_ranking.extend(ranking);
         all_labels.extend(labels);
     }
     Ok(DiscriminatorReport {
@@ -106,6 +118,7 @@ pub fn discriminator_auc(
         grasps: all_labels.len(),
         successes: all_labels.iter().filter(|&&l| l).count(),
         auc: roc_auc(&all_scores, &all_labels),
+        ranking_auc: roc_auc(&all_ranking, &all_labels),
         accuracy: accuracy(&all_scores, &all_labels),
         per_object,
     })
