@@ -95,15 +95,6 @@ pub struct Sampler {
     pub fingerprint: String,
 }
 
-/// Discriminator scores of `grasps`, [`CHUNK`] at a time (bounded batch memory).
-fn chunked_scores(scorer: &GraspScorer<'_>, grasps: &[Grasp]) -> Result<Vec<f32>, ModelError> {
-    let mut out = Vec::with_capacity(grasps.len());
-    for chunk in grasps.chunks(CHUNK) {
-        out.extend(scorer.scores(chunk)?);
-    }
-    Ok(out)
-}
-
 /// First 12 hex digits of the SHA-256 over the files' bytes, in order.
 pub(crate) fn fingerprint_of(files: &[std::path::PathBuf]) -> Result<String, ModelError> {
     use sha2::{Digest, Sha256};
@@ -435,15 +426,7 @@ impl Sampler {
         cone: &Cone,
         grasps: &[Grasp],
     ) -> Result<Vec<f32>, ModelError> {
-        let (space, disc_cloud, approach) = self.to_approach_space(cloud, cone, grasps)?;
-        let disc_points = disc_cloud.in_approach_space(&space);
-        let scorer = GraspScorer {
-            discriminator: &self.discriminator,
-            cloud: &disc_points,
-            grouping: &disc_cloud.grouping,
-            device: &self.device,
-        };
-        chunked_scores(&scorer, &approach)
+        self.scores_in_cone_with(cloud, cone, grasps, &ScoreSmoothing::none(), 0)
     }
 
     /// [`Sampler::scores_in_cone`] through [`Sampler::smoothing`]: the scores grasps are
@@ -456,6 +439,17 @@ impl Sampler {
         seed: u64,
     ) -> Result<Vec<f32>, ModelError> {
         self.smoothing.validate()?;
+        self.scores_in_cone_with(cloud, cone, grasps, &self.smoothing, seed)
+    }
+
+    fn scores_in_cone_with(
+        &self,
+        cloud: &[Point3<f32>],
+        cone: &Cone,
+        grasps: &[Grasp],
+        smoothing: &ScoreSmoothing,
+        seed: u64,
+    ) -> Result<Vec<f32>, ModelError> {
         let (space, disc_cloud, approach) = self.to_approach_space(cloud, cone, grasps)?;
         let disc_points = disc_cloud.in_approach_space(&space);
         let scorer = GraspScorer {
@@ -464,7 +458,7 @@ impl Sampler {
             grouping: &disc_cloud.grouping,
             device: &self.device,
         };
-        smoothed_scores(&scorer, &approach, &self.smoothing, seed ^ 0x5c0e, CHUNK)
+        smoothed_scores(&scorer, &approach, smoothing, seed ^ 0x5c0e, CHUNK)
     }
 
     /// Caller-frame grasps on `cloud` as the discriminator sees them: the cone's approach
