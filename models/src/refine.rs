@@ -270,13 +270,12 @@ pub fn smoothed_scores(
     for g in grasps {
         all.push(*g);
         for _ in 0..copies {
-            let dt = Vector3::new(
-                rng.random_range(-smoothing.translation..=smoothing.translation),
-                rng.random_range(-smoothing.translation..=smoothing.translation),
-                rng.random_range(-smoothing.translation..=smoothing.translation),
-            );
-            let r = rotate_about_centre(g, &random_rotation(&mut rng, smoothing.rotation));
-            all.push(Grasp::new(r.rotation, r.position + dt));
+            all.push(perturb(
+                g,
+                smoothing.translation,
+                smoothing.rotation,
+                &mut rng,
+            ));
         }
     }
     let mut scores = Vec::with_capacity(all.len());
@@ -289,23 +288,29 @@ pub fn smoothed_scores(
         .collect())
 }
 
-fn random_rotation<R: Rng>(rng: &mut R, max_angle: f64) -> UnitQuaternion<f64> {
+/// A direction uniform on the unit sphere.
+pub(crate) fn random_unit_vector<R: Rng>(rng: &mut R) -> Unit<Vector3<f64>> {
     let z: f64 = rng.random_range(-1.0..=1.0);
     let phi = rng.random::<f64>() * std::f64::consts::TAU;
     let r = (1.0 - z * z).max(0.0).sqrt();
-    let axis = Unit::new_normalize(Vector3::new(r * phi.cos(), r * phi.sin(), z));
-    UnitQuaternion::from_axis_angle(&axis, rng.random::<f64>() * max_angle)
+    Unit::new_normalize(Vector3::new(r * phi.cos(), r * phi.sin(), z))
 }
 
-fn propose<R: Rng>(g: &Grasp, cfg: &RefineConfig, rng: &mut R) -> Grasp {
-    let t = cfg.mh_translation;
+/// A random perturbation of a grasp: translation U(-t, t) per axis, then a rotation
+/// with a uniform axis and angle U(0, r) about the grasp centre. MH proposals, score
+/// smoothing and the discriminator's perturbed training grasps all draw this one.
+pub fn perturb<R: Rng>(g: &Grasp, t: f64, r: f64, rng: &mut R) -> Grasp {
     let dt = Vector3::new(
         rng.random_range(-t..=t),
         rng.random_range(-t..=t),
         rng.random_range(-t..=t),
     );
-    let r = rotate_about_centre(g, &random_rotation(rng, cfg.mh_rotation));
-    Grasp::new(r.rotation, r.position + dt)
+    let axis = random_unit_vector(rng);
+    let rotated = rotate_about_centre(
+        g,
+        &UnitQuaternion::from_axis_angle(&axis, rng.random::<f64>() * r),
+    );
+    Grasp::new(rotated.rotation, rotated.position + dt)
 }
 
 /// Metropolis-Hastings refinement, keeping the best state of each chain. With `cone`,
@@ -338,7 +343,10 @@ pub fn metropolis_hastings(
             step as f64 / cfg.mh_steps as f64,
             "Metropolis-Hastings refinement",
         )?;
-        let proposals: Vec<Grasp> = cur.iter().map(|g| propose(g, cfg, &mut rng)).collect();
+        let proposals: Vec<Grasp> = cur
+            .iter()
+            .map(|g| perturb(g, cfg.mh_translation, cfg.mh_rotation, &mut rng))
+            .collect();
         // Only proposals with a possibly non-zero D are scored.
         let live: Vec<usize> = (0..proposals.len())
             .filter(|&i| cone.is_none_or(|c| c.contains(&proposals[i].approach())))

@@ -303,7 +303,7 @@ impl Sampler {
         let points = cloud.in_approach_space(space);
         let alpha = alpha.min(self.alpha_max);
         let rows = vec![vec![alpha as f32]; n];
-        self.decode_rows(cloud, &points, &rows, seed, task)
+        decode_rows(&self.cvae, &self.device, cloud, &points, &rows, seed, task)
     }
 
     /// The CVAE's conditioning (from the weights' config).
@@ -352,7 +352,15 @@ impl Sampler {
         task.checkpoint(0.0, "preparing the cloud")?;
         let prepared = PreparedCloud::new(&self.cvae.config().backbone, cloud)?;
         let rows = vec![Vec::new(); n];
-        let grasps = self.decode_rows(&prepared, &prepared.points, &rows, seed, task)?;
+        let grasps = decode_rows(
+            &self.cvae,
+            &self.device,
+            &prepared,
+            &prepared.points,
+            &rows,
+            seed,
+            task,
+        )?;
         Ok(grasps.iter().map(|g| prepared.uncentre_grasp(g)).collect())
     }
 
@@ -385,7 +393,15 @@ impl Sampler {
             .iter()
             .flat_map(|&(b, k)| std::iter::repeat_n(layout.one_hot(b), k))
             .collect();
-        let grasps = self.decode_rows(&prepared, &prepared.points, &rows, seed, task)?;
+        let grasps = decode_rows(
+            &self.cvae,
+            &self.device,
+            &prepared,
+            &prepared.points,
+            &rows,
+            seed,
+            task,
+        )?;
         Ok(grasps.iter().map(|g| prepared.uncentre_grasp(g)).collect())
     }
 
@@ -479,19 +495,6 @@ impl Sampler {
             .map(|g| disc_cloud.grasp_to_approach(&space, g))
             .collect();
         Ok((space, disc_cloud, approach))
-    }
-
-    /// Decode one grasp per condition row on the centred `points` (grouped as `cloud`),
-    /// in chunks; z ~ N(0, I) drawn from one seeded stream.
-    fn decode_rows(
-        &self,
-        cloud: &PreparedCloud,
-        points: &[Point3<f32>],
-        rows: &[Vec<f32>],
-        seed: u64,
-        task: &dyn Task,
-    ) -> Result<Vec<Grasp>, ModelError> {
-        decode_rows(&self.cvae, &self.device, cloud, points, rows, seed, task)
     }
 }
 

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use candle_core::Device;
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarMap};
-use nalgebra::{Point3, UnitQuaternion};
+use nalgebra::Point3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -210,25 +210,7 @@ pub(crate) fn in_cloud_frame<R: Rng>(
     }
 }
 
-/// Random perturbation of a grasp: translation U(-t, t) per axis, rotation with a
-/// uniform axis and angle U(0, r) about the grasp centre.
-pub(crate) fn perturb<R: Rng>(g: &Grasp, t: f64, r: f64, rng: &mut R) -> Grasp {
-    let dt = nalgebra::Vector3::new(
-        rng.random_range(-t..=t),
-        rng.random_range(-t..=t),
-        rng.random_range(-t..=t),
-    );
-    let z: f64 = rng.random_range(-1.0..=1.0);
-    let phi = rng.random::<f64>() * std::f64::consts::TAU;
-    let s = (1.0 - z * z).max(0.0).sqrt();
-    let axis =
-        nalgebra::Unit::new_normalize(nalgebra::Vector3::new(s * phi.cos(), s * phi.sin(), z));
-    let rotated = crate::refine::rotate_about_centre(
-        g,
-        &UnitQuaternion::from_axis_angle(&axis, rng.random::<f64>() * r),
-    );
-    Grasp::new(rotated.rotation, rotated.position + dt)
-}
+pub(crate) use crate::refine::perturb;
 
 /// Saved next to the weights after every epoch.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]

@@ -148,11 +148,7 @@ impl Proposer<'_> {
         let mut out = Vec::with_capacity(2 * cfg.cones_per_object * cfg.grasps_per_cone);
         for _ in 0..cfg.cones_per_object {
             let view = &obj.views[rng.random_range(0..obj.views.len())];
-            // Uniform on the sphere: z ~ U[-1, 1], azimuth ~ U[0, 2 pi).
-            let z: f64 = rng.random_range(-1.0..=1.0);
-            let phi = rng.random::<f64>() * std::f64::consts::TAU;
-            let r = (1.0 - z * z).max(0.0).sqrt();
-            let axis = nalgebra::Vector3::new(r * phi.cos(), r * phi.sin(), z);
+            let axis = crate::refine::random_unit_vector(rng).into_inner();
             // (0, alpha_max]: 1 - U[0, 1) is in (0, 1].
             let alpha = alpha_max * (1.0 - rng.random::<f64>());
             let cone = crate::geometry::Cone::new(axis, alpha)?;
