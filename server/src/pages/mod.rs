@@ -19,6 +19,7 @@ use crate::app::AppState;
 use crate::auth::{Auth, Principal};
 use crate::error::ApiError;
 
+pub mod export;
 pub mod format;
 pub mod login;
 pub mod methods;

@@ -15,6 +15,7 @@ use capgrasp_store::reviews::{self, Verdict};
 use capgrasp_store::{Role, Scope};
 use serde::Deserialize;
 
+use super::export;
 use super::format::{self, Csv, cell, query};
 use super::runs::{SetView, review_state_name};
 use super::{
@@ -183,11 +184,13 @@ pub async fn queue_csv(
         "created_by",
         "created_at",
     ]);
-    let mut before = None;
-    for _ in 0..100 {
-        let page = capgrasp_store::PageRequest { before, limit: 500 };
-        let sets = dashboards::list_set_runs(&state.db, who.scope(), &filter, &page).await?;
-        for s in &sets.items {
+    let (db, scope, filter) = (&state.db, who.scope(), &filter);
+    export::for_each_row(
+        |cursor| async move {
+            let page = export::page_after(cursor.as_deref())?;
+            Ok(dashboards::list_set_runs(db, scope, filter, &page).await?)
+        },
+        |s| {
             csv.row([
                 s.id.to_string(),
                 review_state_name(s.review_state).into(),
@@ -201,13 +204,10 @@ pub async fn queue_csv(
                 cell(s.success_rate()),
                 s.author.clone().unwrap_or_default(),
                 s.created_at.clone(),
-            ]);
-        }
-        match sets.next_cursor.and_then(|c| c.parse().ok()) {
-            Some(c) => before = Some(c),
-            None => break,
-        }
-    }
+            ])
+        },
+    )
+    .await?;
     Ok(download(
         "text/csv; charset=utf-8",
         "review-queue.csv",
@@ -594,11 +594,13 @@ pub async fn activity_csv(
         "subject_id",
         "detail",
     ]);
-    let mut before = None;
-    for _ in 0..100 {
-        let page = capgrasp_store::PageRequest { before, limit: 500 };
-        let log = activity::list(&state.db, project, &page).await?;
-        for a in &log.items {
+    let db = &state.db;
+    export::for_each_row(
+        |cursor| async move {
+            let page = export::page_after(cursor.as_deref())?;
+            Ok(activity::list(db, project, &page).await?)
+        },
+        |a| {
             csv.row([
                 a.id.to_string(),
                 a.created_at.clone(),
@@ -607,13 +609,10 @@ pub async fn activity_csv(
                 a.subject_type.clone(),
                 a.subject_id.map(|v| v.to_string()).unwrap_or_default(),
                 a.detail.to_string(),
-            ]);
-        }
-        match log.next_cursor.and_then(|c| c.parse().ok()) {
-            Some(c) => before = Some(c),
-            None => break,
-        }
-    }
+            ])
+        },
+    )
+    .await?;
     Ok(download(
         "text/csv; charset=utf-8",
         &format!("activity-project-{project}.csv"),

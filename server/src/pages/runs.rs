@@ -9,6 +9,7 @@ use capgrasp_store::Role;
 use capgrasp_store::dashboards::{self, JobRun, SetRun, SetRunFilter};
 use serde::Deserialize;
 
+use super::export;
 use super::format::{self, Csv, cell, degrees, opt_num3, opt_pct, query};
 use super::plots::{self, Chart, ChartKind, Series};
 use super::{
@@ -313,18 +314,20 @@ pub async fn jobs_csv(
         "payload",
         "last_error",
     ]);
-    let mut cursor: Option<String> = None;
-    for _ in 0..100 {
-        let page = dashboards::list_jobs(
-            &state.db,
-            who.scope(),
-            f.project,
-            f.kind.as_deref(),
-            cursor.as_deref(),
-            500,
-        )
-        .await?;
-        for j in &page.items {
+    let (db, scope, f) = (&state.db, who.scope(), &f);
+    export::for_each_row(
+        |cursor| async move {
+            Ok(dashboards::list_jobs(
+                db,
+                scope,
+                f.project,
+                f.kind.as_deref(),
+                cursor.as_deref(),
+                export::ROWS_PER_PAGE,
+            )
+            .await?)
+        },
+        |j| {
             csv.row([
                 j.id.clone(),
                 j.kind.clone(),
@@ -337,13 +340,10 @@ pub async fn jobs_csv(
                 cell(j.duration_s()),
                 j.payload.clone(),
                 j.last_error.clone().unwrap_or_default(),
-            ]);
-        }
-        match page.next_cursor {
-            Some(c) => cursor = Some(c),
-            None => break,
-        }
-    }
+            ])
+        },
+    )
+    .await?;
     Ok(download(
         "text/csv; charset=utf-8",
         "jobs.csv",
@@ -379,11 +379,13 @@ pub async fn sets_csv(
         "review_state",
         "params",
     ]);
-    let mut before = None;
-    for _ in 0..100 {
-        let page = capgrasp_store::PageRequest { before, limit: 500 };
-        let sets = dashboards::list_set_runs(&state.db, who.scope(), &filter, &page).await?;
-        for s in &sets.items {
+    let (db, scope, filter) = (&state.db, who.scope(), &filter);
+    export::for_each_row(
+        |cursor| async move {
+            let page = export::page_after(cursor.as_deref())?;
+            Ok(dashboards::list_set_runs(db, scope, filter, &page).await?)
+        },
+        |s| {
             csv.row([
                 s.id.to_string(),
                 s.project.clone(),
@@ -400,13 +402,10 @@ pub async fn sets_csv(
                 cell(s.mean_score),
                 review_state_name(s.review_state).into(),
                 s.params.clone(),
-            ]);
-        }
-        match sets.next_cursor.and_then(|c| c.parse().ok()) {
-            Some(c) => before = Some(c),
-            None => break,
-        }
-    }
+            ])
+        },
+    )
+    .await?;
     Ok(download(
         "text/csv; charset=utf-8",
         "grasp-sets.csv",
@@ -434,12 +433,13 @@ pub async fn benchmarks_csv(
         "objects",
         "config",
     ]);
-    let mut before = None;
-    for _ in 0..100 {
-        let page = capgrasp_store::PageRequest { before, limit: 500 };
-        let runs =
-            dashboards::list_benchmark_runs(&state.db, who.scope(), f.project, &page).await?;
-        for r in &runs.items {
+    let (db, scope, project) = (&state.db, who.scope(), f.project);
+    export::for_each_row(
+        |cursor| async move {
+            let page = export::page_after(cursor.as_deref())?;
+            Ok(dashboards::list_benchmark_runs(db, scope, project, &page).await?)
+        },
+        |r| {
             csv.row([
                 r.id.to_string(),
                 r.name.clone(),
@@ -452,13 +452,10 @@ pub async fn benchmarks_csv(
                 r.methods.to_string(),
                 r.objects.to_string(),
                 r.config.to_string(),
-            ]);
-        }
-        match runs.next_cursor.and_then(|c| c.parse().ok()) {
-            Some(c) => before = Some(c),
-            None => break,
-        }
-    }
+            ])
+        },
+    )
+    .await?;
     Ok(download(
         "text/csv; charset=utf-8",
         "benchmark-runs.csv",
