@@ -61,3 +61,44 @@ where
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A listing of ids `n..1` (newest first) served `per_page` at a time, keyed like
+    /// the store's: the cursor is the last id of the previous page.
+    fn listing(
+        n: i64,
+        per_page: i64,
+    ) -> impl FnMut(Option<String>) -> std::future::Ready<PageResult<Page<i64>>> {
+        move |cursor| {
+            let request = PageRequest::new(cursor.as_deref(), Some(per_page)).map_err(Into::into);
+            std::future::ready(request.map(|r| {
+                let rows: Vec<i64> = (1..r.before_id().min(n + 1))
+                    .rev()
+                    .take(r.fetch() as usize)
+                    .collect();
+                Page::from_rows(rows, &r, |id| *id)
+            }))
+        }
+    }
+
+    #[tokio::test]
+    async fn every_row_of_every_page_arrives_once_in_order() {
+        let mut seen = Vec::new();
+        for_each_row(listing(1234, 500), |id| seen.push(id))
+            .await
+            .unwrap();
+        assert_eq!(seen, (1..=1234).rev().collect::<Vec<_>>());
+    }
+
+    #[tokio::test]
+    async fn the_walk_stops_at_the_page_cap() {
+        let mut seen = 0usize;
+        for_each_row(listing(10_000, 7), |_| seen += 1)
+            .await
+            .unwrap();
+        assert_eq!(seen, MAX_PAGES * 7);
+    }
+}
