@@ -62,7 +62,7 @@ fn main() {
                 &hand,
                 &cfg.analytic,
                 &iso,
-                (i as u64) ^ cfg.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15),
+                capgrasp_sim::evaluate::grasp_seed(cfg.seed, i),
             );
             let holding = a.holding_copies;
             let verdict = match a.verdict {

@@ -2,6 +2,8 @@
 //! containment), closing to first contact with a ray grid over each pad, and the
 //! antipodal friction-cone test.
 
+use std::borrow::Cow;
+
 use capgrasp_models::Gripper;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use parry3d::math::{Pose, Vector};
@@ -410,52 +412,97 @@ enum Pads<'a> {
     Rays(&'a [Vec<Vector>; 2]),
 }
 
+/// How a closing turns ray hits into contacts (from [`AnalyticConfig`]).
+#[derive(Clone, Copy, Debug)]
+struct ClosingRules {
+    /// Hits within this distance (m) of the first one form the patch.
+    tolerance: f32,
+    /// Hits on faces with `cos(normal, closing axis)` below this are grazing.
+    grazing_cos: f32,
+    /// Cosine of the friction cone's half-angle (`atan(friction)`).
+    cone_cos: f32,
+    /// See [`AnalyticConfig::min_pressable_fraction`]; above 1: off.
+    pressable_fraction: f32,
+    normal_mode: ContactNormal,
+}
+
+impl ClosingRules {
+    fn new(cfg: &AnalyticConfig) -> Self {
+        Self {
+            tolerance: cfg.contact_tolerance as f32,
+            grazing_cos: cfg.grazing_angle_deg.to_radians().cos() as f32,
+            cone_cos: cfg.friction.atan().cos() as f32,
+            pressable_fraction: cfg.min_pressable_fraction as f32,
+            normal_mode: cfg.contact_normal,
+        }
+    }
+}
+
 /// Closes the pads of the open gripper at `pose` to first contact on each side.
 fn close(
     object: &ObjectMesh,
     hand: &HandGeometry,
     pads: Pads,
     pose: &Pose,
-    tolerance: f32,
-    grazing_cos: f32,
-    normal_mode: ContactNormal,
+    rules: &ClosingRules,
 ) -> Option<Closing> {
     let mut hits = [Vec::new(), Vec::new()];
     match pads {
         Pads::Raster(grid) => hits_by_raster(object, hand, grid, pose, &mut hits),
         Pads::Rays(origins) => hits_by_rays(object, hand, origins, pose, &mut hits),
     }
-    contacts_from_hits(hand, &hits, pose, tolerance, grazing_cos, normal_mode)
+    contacts_from_hits(hand, &hits, pose, rules)
 }
 
-/// Each pad's contact from its hits: the first hit, and the patch of hits within
-/// `tolerance` of it. `None` when a pad meets nothing.
+/// The hits of one pad that stop it (`dir`: the pad's motion). A face almost parallel
+/// to the pad's motion (grazing) does not stop the pad: the pad slides along it and
+/// pushes the object sideways until it meets a face it can press on; such hits count
+/// only when the pad meets nothing else. And when most of what the pad meets lies in
+/// the friction cone (at least `pressable_fraction` of its hits), the other hits are
+/// edges, bevels and side faces that the free object turns off as the pads close:
+/// only the pressable hits count.
+fn stopping_hits<'a>(hits: &'a [Hit], dir: Vector, rules: &ClosingRules) -> Cow<'a, [Hit]> {
+    let align = |h: &Hit| -h.2.dot(dir);
+    let only = |min_cos: f32| -> Cow<'a, [Hit]> {
+        Cow::Owned(
+            hits.iter()
+                .copied()
+                .filter(|h| align(h) >= min_cos)
+                .collect(),
+        )
+    };
+    if rules.pressable_fraction <= 1.0 {
+        let pressable = hits.iter().filter(|h| align(h) >= rules.cone_cos).count();
+        if pressable == hits.len() {
+            return Cow::Borrowed(hits);
+        }
+        if pressable > 0 && pressable as f32 >= rules.pressable_fraction * hits.len() as f32 {
+            return only(rules.cone_cos);
+        }
+    }
+    let grazing = hits.iter().filter(|h| align(h) < rules.grazing_cos).count();
+    if grazing == 0 || grazing == hits.len() {
+        Cow::Borrowed(hits)
+    } else {
+        only(rules.grazing_cos)
+    }
+}
+
+/// Each pad's contact from its hits: the first hit that stops it, and the patch of
+/// stopping hits within `tolerance` of it. `None` when a pad meets nothing.
 fn contacts_from_hits(
     hand: &HandGeometry,
     hits: &[Vec<Hit>; 2],
     pose: &Pose,
-    tolerance: f32,
-    grazing_cos: f32,
-    normal_mode: ContactNormal,
+    rules: &ClosingRules,
 ) -> Option<Closing> {
+    let (tolerance, normal_mode) = (rules.tolerance, rules.normal_mode);
     let mut out: [Option<Contact>; 2] = [None, None];
     let mut dist = [0.0f32; 2];
     for (k, side) in [1.0f32, -1.0].into_iter().enumerate() {
         let dir = pose.rotation * Vector::new(-side, 0.0, 0.0);
-        // A face almost parallel to the pad's motion does not stop the pad: the pad
-        // slides along it and pushes the object sideways until it meets a face it can
-        // press on. Such hits count only when the pad meets nothing else.
-        let grips: Vec<Hit>;
-        let hits = if hits[k].iter().any(|h| -h.2.dot(dir) < grazing_cos) {
-            grips = hits[k]
-                .iter()
-                .copied()
-                .filter(|h| -h.2.dot(dir) >= grazing_cos)
-                .collect();
-            if grips.is_empty() { &hits[k] } else { &grips }
-        } else {
-            &hits[k]
-        };
+        let stopping = stopping_hits(&hits[k], dir, rules);
+        let hits = &*stopping;
         let first = hits.iter().map(|h| h.0).fold(f32::INFINITY, f32::min);
         if !first.is_finite() {
             return None;
@@ -489,6 +536,37 @@ fn contacts_from_hits(
         contacts: [out[0]?, out[1]?],
         travel: [dist[0] as f64, dist[1] as f64],
         width,
+    })
+}
+
+/// One pad ray hit for diagnostics (gripper frame): travel, the ray's (y, z) on the
+/// pad, the outward surface normal.
+pub type PadHit = (f64, [f64; 2], [f64; 3]);
+
+/// Diagnostics: every ray hit of the main pad grids for the open gripper at `grasp`
+/// (object frame), per pad (+x pad first), in the gripper frame: travel to the hit,
+/// the ray's (y, z) on the pad and the outward surface normal.
+#[doc(hidden)]
+pub fn pad_hits(
+    object: &ObjectMesh,
+    hand: &HandGeometry,
+    grasp: &Isometry3<f64>,
+) -> [Vec<PadHit>; 2] {
+    let pose = convert::pose(grasp);
+    let mut hits = [Vec::new(), Vec::new()];
+    hits_by_raster(object, hand, &hand.grid, &pose, &mut hits);
+    hits.map(|pad| {
+        pad.iter()
+            .map(|(t, p, n)| {
+                let p = pose.inverse_transform_point(*p);
+                let n = pose.rotation.inverse() * *n;
+                (
+                    *t as f64,
+                    [p.y as f64, p.z as f64],
+                    [n.x as f64, n.y as f64, n.z as f64],
+                )
+            })
+            .collect()
     })
 }
 
@@ -532,17 +610,8 @@ pub fn analyze(
         result.verdict = v;
         return result;
     }
-    let tol = cfg.contact_tolerance as f32;
-    let grazing_cos = cfg.grazing_angle_deg.to_radians().cos() as f32;
-    let Some(closing) = close(
-        object,
-        hand,
-        Pads::Raster(&hand.grid),
-        &pose,
-        tol,
-        grazing_cos,
-        cfg.contact_normal,
-    ) else {
+    let rules = ClosingRules::new(cfg);
+    let Some(closing) = close(object, hand, Pads::Raster(&hand.grid), &pose, &rules) else {
         return result;
     };
     // The object fills the opening (the pads' travels add up to less than twice the
@@ -614,15 +683,7 @@ pub fn analyze(
                     UnitQuaternion::from_scaled_axis(dr),
                 ) * Isometry3::from_parts(Translation3::from(-center), UnitQuaternion::identity());
             let p = convert::pose(&(grasp * local));
-            if let Some(c) = close(
-                object,
-                hand,
-                Pads::Rays(&hand.coarse_pads),
-                &p,
-                tol,
-                grazing_cos,
-                cfg.contact_normal,
-            ) {
+            if let Some(c) = close(object, hand, Pads::Rays(&hand.coarse_pads), &p, &rules) {
                 let axis = (grasp * local).rotation * Vector3::x();
                 let mu = antipodal_min_mu(&c.contacts[0], &c.contacts[1], &axis);
                 total += margin(mu);

@@ -120,6 +120,14 @@ pub struct AnalyticConfig {
     /// pad meets a face it presses on. Default 78; 90 or more keeps every hit.
     /// Chosen on ACRONYM's labels (see docs/simulation.md).
     pub grazing_angle_deg: f64,
+    /// When at least this fraction of a pad's ray hits lie on faces it can press
+    /// (normal within the friction cone of the closing axis at `friction`), only those
+    /// hits stop it: the others are edges, bevels and side faces that the
+    /// free-floating object turns off as the pads close (ACRONYM records turns of
+    /// 0.2-0.4 rad while closing), so the pad settles onto the faces it presses.
+    /// Default 0.6, chosen on the even half of ACRONYM's labels (see
+    /// docs/simulation.md); values above 1 turn it off.
+    pub min_pressable_fraction: f64,
     /// How a pad's contact normal is taken from its patch of ray hits: `best`, the hit
     /// normal most aligned with the closing axis (a flat pad settles on an edge or a
     /// facet it straddles), or `mean`, the patch's mean normal. Default `best`.
@@ -155,6 +163,7 @@ impl Default for AnalyticConfig {
             filled_opening_min_patch: 0.26,
             filled_opening_max_offset: 0.005,
             grazing_angle_deg: 78.0,
+            min_pressable_fraction: 0.6,
             contact_normal: ContactNormal::Best,
             quality_samples: 4,
             settle_min_fraction: 0.75,
@@ -365,6 +374,9 @@ impl EvalConfig {
         }
         if !(a.grazing_angle_deg > 0.0 && a.grazing_angle_deg.is_finite()) {
             return bad("analytic.grazing_angle_deg must be positive");
+        }
+        if !(a.min_pressable_fraction >= 0.0 && a.min_pressable_fraction.is_finite()) {
+            return bad("analytic.min_pressable_fraction must be a fraction >= 0");
         }
         if !(a.settle_min_fraction >= 0.0 && a.settle_min_fraction.is_finite()) {
             return bad("analytic.settle_min_fraction must be a fraction >= 0");

@@ -105,8 +105,9 @@ pub enum EvalError {
     Cancelled(#[from] Cancelled),
 }
 
-/// A per-grasp seed: independent of the thread that runs it.
-fn grasp_seed(seed: u64, index: usize) -> u64 {
+/// A per-grasp seed: independent of the thread that runs it (public so that
+/// diagnostics reproduce `evaluate`'s analytic verdicts).
+pub fn grasp_seed(seed: u64, index: usize) -> u64 {
     let mut z = seed ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);

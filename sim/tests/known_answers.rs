@@ -272,6 +272,8 @@ fn pad_slides_past_a_face_almost_parallel_to_its_motion() {
     let g = top_down(Vector3::zeros());
     let mut cfg = config(Stage::Analytic);
     cfg.analytic.settle_min_fraction = 2.0;
+    // The grazing rule alone (the pressable-majority rule would also let it pass).
+    cfg.analytic.min_pressable_fraction = 2.0;
     let out = evaluate(&obj, &[g], &cfg, &Silent).unwrap();
     assert_eq!(out[0].verdict, Verdict::ForceClosure, "{:?}", out[0]);
     assert!(out[0].min_mu.unwrap() < 0.05, "{:?}", out[0]);
@@ -305,4 +307,40 @@ fn light_plate_met_off_centre_is_pushed_not_flung() {
     assert!(moved < offset + 0.005, "pushed {moved} m while closing");
     let w = o.closing_width.unwrap();
     assert!((w - 0.003).abs() < 0.002, "closing width {w}");
+}
+
+#[test]
+fn pad_settles_off_a_steep_edge_onto_the_face_it_mostly_meets() {
+    // A 4 cm box with a thin plate in front of its +x face, tilted 30 degrees from the
+    // closing axis: its face (normal 60 degrees from the axis, min mu 1.73, outside
+    // the friction cone at mu 1 and not grazing) is what the +x pad meets first, over
+    // one or two of the pad's nine rows; the other rows meet the box's face. The free
+    // object turns off the edge and the pad presses on the face.
+    let (mut v, mut t) =
+        capgrasp_sim::mesh::box_triangles(Point3::origin(), Vector3::new(0.02, 0.02, 0.02));
+    let (fv, ft) =
+        capgrasp_sim::mesh::box_triangles(Point3::origin(), Vector3::new(0.006, 0.012, 0.0005));
+    let tilt = nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), -30f64.to_radians());
+    let base = v.len() as u32;
+    v.extend(fv.iter().map(|p| tilt * p + Vector3::new(0.0265, 0.0, 0.0)));
+    t.extend(ft.iter().map(|tri| tri.map(|i| i + base)));
+    let obj = ObjectMesh::new(v, t).unwrap();
+    let g = top_down(Vector3::zeros());
+    let mut cfg = config(Stage::Analytic);
+    cfg.analytic.settle_min_fraction = 2.0;
+    assert!(cfg.analytic.min_pressable_fraction <= 0.8);
+    let out = evaluate(&obj, &[g], &cfg, &Silent).unwrap();
+    assert_eq!(out[0].verdict, Verdict::ForceClosure, "{:?}", out[0]);
+    assert!(out[0].min_mu.unwrap() < 0.05, "{:?}", out[0]);
+    let w = out[0].closing_width.unwrap();
+    assert!((w - 0.04).abs() < 0.002, "closing width {w}");
+    // With the rule off, or asking for more than the pad's share of pressable hits,
+    // the plate's edge stops the pad and the contact is outside the friction cone.
+    for fraction in [2.0, 0.95] {
+        cfg.analytic.min_pressable_fraction = fraction;
+        let out = evaluate(&obj, &[g], &cfg, &Silent).unwrap();
+        assert_eq!(out[0].verdict, Verdict::NoForceClosure, "{:?}", out[0]);
+        let mu = out[0].min_mu.unwrap();
+        assert!(mu > 1.2 && mu < 2.5, "{:?}", out[0]);
+    }
 }
