@@ -1,5 +1,6 @@
 //! The held-out discriminator measurement on a tiny dataset with tiny trained weights.
 
+use capgrasp_dataset::format::{Dataset, DecidingStage, Split};
 use capgrasp_dataset::training::{Network, train_network};
 use capgrasp_dataset::{ObjectSource, Recipe, generate};
 use capgrasp_methods::benchmark::discriminator_auc;
@@ -15,7 +16,7 @@ fn every_held_out_label_is_scored_once() {
         held_out: vec![ObjectSource::Procedural { count: 2 }],
         grasps_per_object: 30,
         views_per_object: 2,
-        physics_fraction: 0.0,
+        physics_fraction: 1.0,
         ..Recipe::default()
     };
     recipe.camera.points = 256;
@@ -36,6 +37,22 @@ fn every_held_out_label_is_scored_once() {
     if let Some(auc) = report.auc {
         assert!((0.0..=1.0).contains(&auc));
     }
+    // The contact subset is exactly the grasps the physics stage decided.
+    let dataset = Dataset::open(&data).unwrap();
+    let physics_decided: usize = dataset
+        .completed()
+        .filter(|e| e.split == Split::HeldOut)
+        .map(|e| {
+            let object = dataset.object(e).unwrap();
+            object
+                .grasps
+                .iter()
+                .filter(|g| g.stage == DecidingStage::Physics)
+                .count()
+        })
+        .sum();
+    assert!(physics_decided > 0, "physics labels some held-out grasps");
+    assert_eq!(report.contact_grasps, physics_decided);
     // Limits apply; a folder without a dataset is the caller's error.
     let one = discriminator_auc(&data, &sampler, Some(1), 10, &Silent).unwrap();
     assert_eq!((one.objects, one.grasps), (1, 10));

@@ -8,7 +8,7 @@
 
 use std::path::Path;
 
-use capgrasp_dataset::format::{Dataset, Split};
+use capgrasp_dataset::format::{Dataset, DecidingStage, Split};
 use capgrasp_models::geometry::{Cone, Grasp};
 use capgrasp_models::metrics::{accuracy, roc_auc};
 use capgrasp_models::sampler::Sampler;
@@ -30,6 +30,12 @@ pub struct DiscriminatorReport {
     /// ROC AUC of the scores grasps are ranked by (the network's output smoothed over
     /// small pose perturbations, [`Sampler::smoothing`]).
     pub ranking_auc: Option<f64>,
+    /// Grasps the simulator decided in its physics stage: the open hand did not collide
+    /// and the fingers closed on the object, so the label is about the grip itself.
+    pub contact_grasps: usize,
+    /// ROC AUC of the network's scores over those grasps only: what the critic knows
+    /// beyond collision checking. `None` with one class only.
+    pub contact_auc: Option<f64>,
     /// Accuracy at the 0.5 threshold.
     pub accuracy: f64,
     /// Per object: name, grasps, AUC.
@@ -64,6 +70,7 @@ pub fn discriminator_auc(
         .map(|s| Unit::new_normalize(Vector3::from(s.centre)))
         .collect();
     let (mut all_scores, mut all_labels, mut all_ranking) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut contact_scores, mut contact_labels) = (Vec::new(), Vec::new());
     let mut per_object = Vec::with_capacity(entries.len());
     for (i, entry) in entries.iter().enumerate() {
         task.checkpoint(
@@ -108,6 +115,12 @@ pub fn discriminator_auc(
             }
         }
         let labels: Vec<bool> = labelled.iter().map(|(_, l)| *l).collect();
+        for (k, g) in data.grasps.iter().take(labelled.len()).enumerate() {
+            if g.stage == DecidingStage::Physics {
+                contact_scores.push(scores[k]);
+                contact_labels.push(g.success);
+            }
+        }
         per_object.push((entry.name.clone(), labels.len(), roc_auc(&scores, &labels)));
         all_scores.extend(scores);
         all_ranking.extend(ranking);
@@ -119,6 +132,8 @@ pub fn discriminator_auc(
         successes: all_labels.iter().filter(|&&l| l).count(),
         auc: roc_auc(&all_scores, &all_labels),
         ranking_auc: roc_auc(&all_ranking, &all_labels),
+        contact_grasps: contact_labels.len(),
+        contact_auc: roc_auc(&contact_scores, &contact_labels),
         accuracy: accuracy(&all_scores, &all_labels),
         per_object,
     })
