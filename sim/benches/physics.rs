@@ -15,13 +15,14 @@ fn bench(c: &mut Criterion) {
     let d = capgrasp_sim::acronym::read(&common::shared(common::MUG_H5)).expect("ACRONYM mug");
     let mesh: ObjectMesh =
         common::load_obj(&common::shared(common::MUG_OBJ), d.scale.expect("scale"));
-    let _ = mesh.convex_pieces();
     // Grasps that reach physics (collision-free, closing on the object).
     // CAPGRASP_SIM_CONFIG may hold a JSON config to compare settings.
     let cfg: EvalConfig = std::env::var("CAPGRASP_SIM_CONFIG")
         .ok()
         .map(|s| serde_json::from_str(&s).expect("CAPGRASP_SIM_CONFIG is a JSON EvalConfig"))
         .unwrap_or_default();
+    // The one-off decomposition is not part of the per-grasp time.
+    let _ = mesh.convex_pieces_at(mesh.vhacd_resolution(cfg.physics.vhacd_voxel_size));
     let pre = evaluate(&mesh, &d.grasps, &cfg, &Silent).expect("not cancelled");
     let grasps: Vec<_> = d
         .grasps

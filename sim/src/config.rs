@@ -208,6 +208,14 @@ pub enum ClosingMode {
 pub struct PhysicsConfig {
     /// The object while closing. Default `free`.
     pub closing_mode: ClosingMode,
+    /// VHACD voxel size (m) of the object's convex pieces (`convex_pieces`, and
+    /// against an environment); the resolution along the object's longest side is
+    /// kept within 64..=320. Default 0.0008: at parry's default (64 voxels, 3 mm on
+    /// ACRONYM's 20 cm table) the pieces were a third bigger than the table's 2 cm
+    /// feet and legs and the pads slid off them (physics agreement 0.77 against 0.82,
+    /// see docs/simulation.md). Decomposed once per object and resolution: about 6 s
+    /// for the table at 0.8 mm (249 voxels), 2 s for the mug (126), 0.3 s at 64.
+    pub vhacd_voxel_size: f64,
     /// The hand's colliders: ACRONYM's collision-mesh pieces as convex hulls (the
     /// fingers narrow towards their tips) or the gripper boxes. Default `boxes`
     /// ; `collision_mesh` agreed worse (measured in docs/simulation.md).
@@ -284,6 +292,7 @@ impl Default for PhysicsConfig {
     fn default() -> Self {
         Self {
             closing_mode: ClosingMode::Free,
+            vhacd_voxel_size: crate::mesh::DEFAULT_VHACD_VOXEL_SIZE,
             hand_shape: GripperShape::Boxes,
             object_shape: ObjectShape::ConvexPieces,
             dt: 1.0 / 240.0,
@@ -397,6 +406,7 @@ impl EvalConfig {
             ("physics.finger_mass", p.finger_mass),
             ("physics.max_slip", p.max_slip),
             ("physics.lost_distance", p.lost_distance),
+            ("physics.vhacd_voxel_size", p.vhacd_voxel_size),
         ];
         for (name, v) in positive {
             if !(v > 0.0 && v.is_finite()) {

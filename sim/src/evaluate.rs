@@ -239,7 +239,7 @@ pub fn evaluate_in(
     };
     if config.stage != Stage::Analytic && !grasps.is_empty() {
         task.checkpoint(0.0, "decomposing the object into convex pieces")?;
-        let _ = object.convex_pieces();
+        let _ = object.convex_pieces_at(object.vhacd_resolution(config.physics.vhacd_voxel_size));
     }
     // Chunks sized to a fraction of a second of work, so checkpoints stay frequent.
     let chunk = if config.stage == Stage::Analytic {

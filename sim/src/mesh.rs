@@ -1,7 +1,7 @@
 //! The object to grasp (and an optional environment such as a table or a shelf) as
 //! parry3d triangle meshes.
 
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 
 use nalgebra::{Point3, Vector3};
 use parry3d::mass_properties::MassProperties;
@@ -14,6 +14,55 @@ use crate::error::SimError;
 
 /// Convex pieces of an object for the physics stage, in the object frame.
 pub type ConvexPieces = Vec<(Pose, SharedShape)>;
+
+/// VHACD's voxel size (m) for the physics stage's convex pieces unless the config says
+/// otherwise (`physics.vhacd_voxel_size`): fine enough for a table's 2 cm feet and legs
+/// (see docs/simulation.md).
+pub const DEFAULT_VHACD_VOXEL_SIZE: f64 = 0.0008;
+
+/// VHACD's voxel resolution (voxels along the longest side) stays in this range: at
+/// least parry's default, at most what decomposes in seconds.
+const VHACD_RESOLUTION: std::ops::RangeInclusive<u32> = 64..=320;
+
+/// Convex pieces computed so far, per VHACD resolution.
+type PiecesByResolution = Vec<(u32, Arc<ConvexPieces>)>;
+
+/// At most this many convex pieces per object.
+const MAX_CONVEX_PIECES: u32 = 64;
+
+/// The decomposition parry3d ships can panic inside its convex hull for some meshes
+/// and resolutions (an internal error); such a panic is caught and a slightly coarser
+/// resolution tried, then parry's default, then the convex hull of the whole mesh.
+fn decompose(trimesh: &TriMesh, resolution: u32) -> ConvexPieces {
+    let verts: Vec<Vector> = trimesh.vertices().to_vec();
+    let idx = trimesh.indices().to_vec();
+    let coarsest = *VHACD_RESOLUTION.start();
+    let mut tries = vec![resolution, resolution - resolution / 8, coarsest];
+    tries.retain(|r| *r >= coarsest);
+    tries.dedup();
+    for res in tries {
+        let params = parry3d::transformation::vhacd::VHACDParameters {
+            max_convex_hulls: MAX_CONVEX_PIECES,
+            resolution: res,
+            ..Default::default()
+        };
+        let run = std::panic::AssertUnwindSafe(|| {
+            SharedShape::convex_decomposition_with_params(&verts, &idx, &params)
+        });
+        if let Ok(shape) = std::panic::catch_unwind(run) {
+            let pieces: ConvexPieces = shape
+                .as_compound()
+                .map(|c| c.shapes().to_vec())
+                .unwrap_or_default();
+            if !pieces.is_empty() {
+                return pieces;
+            }
+        }
+    }
+    SharedShape::convex_hull(&verts)
+        .map(|hull| vec![(Pose::IDENTITY, hull)])
+        .unwrap_or_default()
+}
 
 /// Triangle soup checks shared by the object and the environment.
 fn build_trimesh(
@@ -72,7 +121,8 @@ pub struct ObjectMesh {
     triangles: Arc<Vec<[u32; 3]>>,
     lower: Point3<f64>,
     upper: Point3<f64>,
-    pieces: Arc<OnceLock<ConvexPieces>>,
+    /// Convex pieces per VHACD resolution, computed on first use.
+    pieces: Arc<Mutex<PiecesByResolution>>,
     /// Mass properties of the closed mesh at unit density (None: no positive volume).
     unit_mass: Arc<OnceLock<Option<MassProperties>>>,
 }
@@ -101,7 +151,7 @@ impl ObjectMesh {
             triangles: Arc::new(triangles),
             lower,
             upper,
-            pieces: Arc::new(OnceLock::new()),
+            pieces: Arc::new(Mutex::new(Vec::new())),
             unit_mass: Arc::new(OnceLock::new()),
         })
     }
@@ -200,28 +250,31 @@ impl ObjectMesh {
         })
     }
 
-    /// Convex pieces for the physics stage, computed once (VHACD) and shared.
-    /// Falls back to the convex hull if the decomposition yields nothing.
-    pub fn convex_pieces(&self) -> &ConvexPieces {
-        self.pieces.get_or_init(|| {
-            let verts: Vec<Vector> = self.trimesh.vertices().to_vec();
-            let idx = self.trimesh.indices().to_vec();
-            let params = parry3d::transformation::vhacd::VHACDParameters {
-                max_convex_hulls: 32,
-                ..Default::default()
-            };
-            let shape = SharedShape::convex_decomposition_with_params(&verts, &idx, &params);
-            let mut pieces: ConvexPieces = shape
-                .as_compound()
-                .map(|c| c.shapes().to_vec())
-                .unwrap_or_default();
-            if pieces.is_empty()
-                && let Some(hull) = SharedShape::convex_hull(&verts)
-            {
-                pieces.push((Pose::IDENTITY, hull));
-            }
-            pieces
-        })
+    /// Convex pieces for the physics stage at the default VHACD voxel size.
+    pub fn convex_pieces(&self) -> Arc<ConvexPieces> {
+        self.convex_pieces_at(self.vhacd_resolution(DEFAULT_VHACD_VOXEL_SIZE))
+    }
+
+    /// VHACD's resolution (voxels along the longest side) for voxels of about this
+    /// size (m), within 64..=320.
+    pub fn vhacd_resolution(&self, voxel_size: f64) -> u32 {
+        let longest = (self.upper - self.lower).max();
+        let n = (longest / voxel_size.max(1e-6)).round();
+        (n.min(u32::MAX as f64) as u32).clamp(*VHACD_RESOLUTION.start(), *VHACD_RESOLUTION.end())
+    }
+
+    /// Convex pieces for the physics stage (VHACD at this voxel resolution), computed
+    /// once per resolution and shared by clones; falls back to a coarser
+    /// decomposition, then to the convex hull, if the decomposition fails.
+    pub fn convex_pieces_at(&self, resolution: u32) -> Arc<ConvexPieces> {
+        // Held while decomposing: other threads wait instead of decomposing too.
+        let mut cache = self.pieces.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, p)) = cache.iter().find(|(r, _)| *r == resolution) {
+            return p.clone();
+        }
+        let pieces = Arc::new(decompose(&self.trimesh, resolution));
+        cache.push((resolution, pieces.clone()));
+        pieces
     }
 }
 
@@ -340,6 +393,19 @@ pub fn sphere_triangles(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Voxels of the requested size along the longest side, within 64..=320.
+    #[test]
+    fn vhacd_resolution_follows_the_voxel_size() {
+        let table = ObjectMesh::cuboid(Point3::origin(), Vector3::new(0.08, 0.07, 0.1)).unwrap();
+        assert_eq!(table.vhacd_resolution(0.0008), 250);
+        assert_eq!(table.vhacd_resolution(0.003), 67);
+        assert_eq!(table.vhacd_resolution(0.01), 64);
+        assert_eq!(table.vhacd_resolution(1e-5), 320);
+        let small = ObjectMesh::cuboid(Point3::origin(), Vector3::new(0.02, 0.02, 0.02)).unwrap();
+        assert_eq!(small.vhacd_resolution(0.0008), 64);
+        assert!(!small.convex_pieces().is_empty());
+    }
 
     #[test]
     fn containment_inside_and_outside() {

@@ -286,7 +286,10 @@ impl World {
             };
 
             let prune = mesh_mass.is_some() && environment.is_none();
-            for (pose, shape) in object.convex_pieces() {
+            for (pose, shape) in object
+                .convex_pieces_at(object.vhacd_resolution(cfg.vhacd_voxel_size))
+                .iter()
+            {
                 if prune && !shape.compute_aabb(pose).intersects(&region) {
                     continue;
                 }

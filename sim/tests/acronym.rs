@@ -96,3 +96,22 @@ fn acronym_frame_is_capgrasp_frame() {
         "quarter-turn frame: {other} vs {identity}"
     );
 }
+
+/// parry's VHACD panics inside its convex hull on ACRONYM's mug at voxel resolution
+/// 160 ("exiting an unfinished work"): the evaluation must not go down with it; the
+/// pieces fall back to a slightly coarser decomposition (140 voxels).
+#[test]
+fn failed_decomposition_falls_back_to_a_coarser_one() {
+    let d = acronym::read(&common::shared(common::MUG_H5)).unwrap();
+    let mesh = common::load_obj(&common::shared(common::MUG_OBJ), d.scale.unwrap());
+    let pieces = mesh.convex_pieces_at(160);
+    assert!(!pieces.is_empty());
+    let coarse = mesh.convex_pieces_at(140);
+    assert_eq!(pieces.len(), coarse.len());
+    let volume = |p: &capgrasp_sim::mesh::ConvexPieces| -> f32 {
+        p.iter().map(|(_, s)| s.mass_properties(1.0).mass()).sum()
+    };
+    assert_eq!(volume(&pieces), volume(&coarse));
+    // Cached per resolution: the same shared pieces again.
+    assert!(std::sync::Arc::ptr_eq(&pieces, &mesh.convex_pieces_at(160)));
+}
