@@ -91,7 +91,8 @@ impl StageAgreement {
 
 /// Evaluates an ACRONYM grasp file's grasps on its object and compares with its FleX
 /// labels. To report every stage, `physics` is run as `both` with physics for every
-/// grasp that closes on the object; `analytic` stays analytic only.
+/// grasp that closes on the object; `analytic` stays analytic only; the combined
+/// outcome follows the config (`physics_needs_friction`).
 pub fn acronym_agreement(
     object: &ObjectMesh,
     data: &AcronymGrasps,
@@ -107,7 +108,19 @@ pub fn acronym_agreement(
         cfg.stage = crate::config::Stage::Both;
     }
     cfg.physics_needs_friction = false;
-    let outcomes = try_evaluate(object, None, &data.grasps, &cfg, task)?;
+    let mut outcomes = try_evaluate(object, None, &data.grasps, &cfg, task)?;
+    // Physics ran for every grasp that closes on the object (to report the stage);
+    // where the config gates physics on the friction test, the combined outcome is
+    // the analytic failure, as `evaluate` would have decided it.
+    if config.stage == crate::config::Stage::Both && config.physics_needs_friction {
+        for o in outcomes.iter_mut().filter(|o| !o.analytic_success) {
+            if o.physics_success.is_some() {
+                o.success = false;
+                o.decided_by = crate::evaluate::DecidedBy::Analytic;
+                o.verdict = crate::evaluate::Verdict::NoForceClosure;
+            }
+        }
+    }
     let agreement = StageAgreement::new(&outcomes, labels)?;
     Ok((outcomes, agreement))
 }

@@ -115,3 +115,33 @@ fn failed_decomposition_falls_back_to_a_coarser_one() {
     // Cached per resolution: the same shared pieces again.
     assert!(std::sync::Arc::ptr_eq(&pieces, &mesh.convex_pieces_at(160)));
 }
+
+/// The agreement report runs physics for every closing grasp (to report the stage)
+/// but its combined outcome follows the config's gate on the friction test.
+#[test]
+fn agreement_combined_outcome_follows_the_friction_gate() {
+    let mut d = acronym::read(&common::shared(common::MUG_H5)).unwrap();
+    let mesh = common::load_obj(&common::shared(common::MUG_OBJ), d.scale.unwrap());
+    d.grasps.truncate(40);
+    d.labels.as_mut().unwrap().truncate(40);
+    let cfg = EvalConfig {
+        physics_needs_friction: true,
+        ..EvalConfig::default()
+    };
+    let (outcomes, agreement) =
+        capgrasp_sim::agreement::acronym_agreement(&mesh, &d, &cfg, &Silent).unwrap();
+    assert!(agreement.physics.is_some());
+    let mut gated = 0;
+    for o in &outcomes {
+        assert_eq!(
+            o.success,
+            o.analytic_success && o.physics_success == Some(true),
+            "{o:?}"
+        );
+        if !o.analytic_success && o.physics_success.is_some() {
+            gated += 1;
+            assert_eq!(o.verdict, Verdict::NoForceClosure);
+        }
+    }
+    assert!(gated > 0, "some closing grasps fail the friction test");
+}
