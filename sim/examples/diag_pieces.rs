@@ -21,7 +21,20 @@ fn main() {
         )
         .mass();
         println!("{obj}: mesh volume {:.3e} m^3", vol);
-        for (res, hulls) in [(64u32, 32u32), (128, 32), (128, 64), (256, 64)] {
+        let t = std::time::Instant::now();
+        let res = mesh.vhacd_resolution(capgrasp_sim::mesh::DEFAULT_VHACD_VOXEL_SIZE);
+        let pieces = mesh.convex_pieces();
+        let v: f32 = pieces
+            .iter()
+            .map(|(_, s)| s.mass_properties(1.0).mass())
+            .sum();
+        println!(
+            "  default voxel (resolution {res}): {} pieces, volume {:.3e}, {:.2} s",
+            pieces.len(),
+            v,
+            t.elapsed().as_secs_f64()
+        );
+        for (res, hulls) in [(64u32, 32u32), (128, 32)] {
             let t = std::time::Instant::now();
             let p = VHACDParameters {
                 resolution: res,
