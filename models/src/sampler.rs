@@ -349,19 +349,7 @@ impl Sampler {
     ) -> Result<Vec<Grasp>, ModelError> {
         self.require(Conditioning::Unconditioned)?;
         check_count(n)?;
-        task.checkpoint(0.0, "preparing the cloud")?;
-        let prepared = PreparedCloud::new(&self.cvae.config().backbone, cloud)?;
-        let rows = vec![Vec::new(); n];
-        let grasps = decode_rows(
-            &self.cvae,
-            &self.device,
-            &prepared,
-            &prepared.points,
-            &rows,
-            seed,
-            task,
-        )?;
-        Ok(grasps.iter().map(|g| prepared.uncentre_grasp(g)).collect())
+        self.decode_in_cloud_frame(cloud, &vec![Vec::new(); n], seed, task)
     }
 
     /// Binned CVAE (GoNet style): `count` grasps conditioned on each `(bin, count)`, in
@@ -387,18 +375,31 @@ impl Sampler {
         }
         let n: usize = bins.iter().map(|(_, k)| k).sum();
         check_count(n)?;
-        task.checkpoint(0.0, "preparing the cloud")?;
-        let prepared = PreparedCloud::new(&self.cvae.config().backbone, cloud)?;
         let rows: Vec<Vec<f32>> = bins
             .iter()
             .flat_map(|&(b, k)| std::iter::repeat_n(layout.one_hot(b), k))
             .collect();
+        self.decode_in_cloud_frame(cloud, &rows, seed, task)
+    }
+
+    /// One grasp per conditioning row for samplers that work in the cloud's own frame
+    /// (centred on its centroid, no approach-space transform): decoded, then moved
+    /// back into the frame of `cloud`.
+    fn decode_in_cloud_frame(
+        &self,
+        cloud: &[Point3<f32>],
+        rows: &[Vec<f32>],
+        seed: u64,
+        task: &dyn Task,
+    ) -> Result<Vec<Grasp>, ModelError> {
+        task.checkpoint(0.0, "preparing the cloud")?;
+        let prepared = PreparedCloud::new(&self.cvae.config().backbone, cloud)?;
         let grasps = decode_rows(
             &self.cvae,
             &self.device,
             &prepared,
             &prepared.points,
-            &rows,
+            rows,
             seed,
             task,
         )?;
