@@ -31,13 +31,13 @@ impl Listing for JobPage {
     }
 }
 
-/// The largest page after `cursor` of a listing with numeric cursors.
-pub fn page_after(cursor: Option<&str>) -> PageResult<PageRequest> {
-    Ok(PageRequest::new(cursor, Some(MAX_LIMIT))?)
-}
-
-/// The page size an export asks listings with their own cursor type for.
+/// The page size an export asks every listing for: the store's largest.
 pub const ROWS_PER_PAGE: i64 = MAX_LIMIT;
+
+/// The page after `cursor` of a listing with numeric cursors.
+pub fn page_after(cursor: Option<&str>) -> PageResult<PageRequest> {
+    Ok(PageRequest::new(cursor, Some(ROWS_PER_PAGE))?)
+}
 
 /// Feeds every row of a listing to `row`, newest first. `fetch` gets the previous
 /// page's cursor (`None` for the first page) and returns that page.
