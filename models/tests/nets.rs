@@ -397,6 +397,37 @@ fn discriminator_trains_on_labelled_sampler_proposals() {
     .unwrap();
     let fingerprint = recipe["proposal_sampler"]["sha256_12"].as_str().unwrap();
     assert_eq!(fingerprint.len(), 12);
+    assert!(recipe.get("proposal_refiner").is_none());
+
+    // Refined by the discriminator just trained: each cone adds its 3 constrained-
+    // refinement results, and the recipe names that critic.
+    let mut refined = cfg.clone();
+    refined.proposals.as_mut().unwrap().refined_by = Some(out.path().to_path_buf());
+    let out2 = tempfile::tempdir().unwrap();
+    let labeler = CountingLabeler(Default::default());
+    train_discriminator(&set, &refined, Some(&labeler), out2.path(), false, &Silent).unwrap();
+    assert_eq!(
+        labeler.0.load(std::sync::atomic::Ordering::Relaxed),
+        3 * (4 + 2 * 3 * 3)
+    );
+    let recipe: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out2.path().join("data_recipe.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        recipe["proposal_refiner"]["sha256_12"]
+            .as_str()
+            .unwrap()
+            .len(),
+        12
+    );
+    // A folder without a discriminator is a clear error, not a silent skip.
+    let mut missing = refined.clone();
+    missing.proposals.as_mut().unwrap().refined_by = Some(sampler_dir.path().join("none"));
+    let out3 = tempfile::tempdir().unwrap();
+    assert!(
+        train_discriminator(&set, &missing, Some(&labeler), out3.path(), false, &Silent).is_err()
+    );
 }
 
 #[test]

@@ -14,6 +14,12 @@
 //! inference; without them it only learns to tell dataset positives from far-off
 //! perturbations and dataset failures, and its ranking of the sampler's output (what
 //! the top-10 figure and refinement depend on) is much weaker than its overall AUC.
+//!
+//! With [`ProposalConfig::refined_by`] the pool also holds what constrained refinement
+//! under an earlier discriminator returns for the same cones (the grasps CR ranks).
+//! Refinement climbs to the states that critic overrates most, so those labelled end
+//! points are the errors a successor most needs to see: one round of training the
+//! critic on its own search's results.
 
 use std::path::Path;
 
@@ -77,6 +83,13 @@ pub struct ProposalConfig {
     /// One perturbation of each proposal, with refinement's proposal bounds.
     pub perturb_translation: f64,
     pub perturb_rotation: f64,
+    /// A weights folder with a discriminator: each cone's proposals are also drawn
+    /// through constrained refinement under it (the default `RefineConfig` and
+    /// ranking, as `capgrasp sample --refine constrained` does), and the refined grasps
+    /// are labelled too. Relative to the working directory; its fingerprint goes into
+    /// the data recipe. Absent: raw proposals only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refined_by: Option<std::path::PathBuf>,
 }
 
 impl Default for ProposalConfig {
@@ -88,6 +101,7 @@ impl Default for ProposalConfig {
             grasps_per_cone: 16,
             perturb_translation: refine.mh_translation,
             perturb_rotation: refine.mh_rotation,
+            refined_by: None,
         }
     }
 }
@@ -133,11 +147,14 @@ struct Pools {
 /// The sampler whose proposals get labelled.
 struct Proposer<'a> {
     cvae: crate::nets::Cvae,
+    /// The sampler's CVAE with [`ProposalConfig::refined_by`]'s discriminator.
+    refiner: Option<crate::sampler::Sampler>,
     config: &'a ProposalConfig,
 }
 
 impl Proposer<'_> {
-    /// Proposals for `obj` plus one perturbation of each, object frame.
+    /// Proposals for `obj` plus one perturbation of each (and, with a refiner, the
+    /// constrained refinement of a fresh draw for the same cone), object frame.
     fn propose<R: Rng>(
         &self,
         obj: &crate::training_set::TrainingObject,
@@ -169,6 +186,22 @@ impl Proposer<'_> {
                     cfg.perturb_rotation,
                     rng,
                 ));
+            }
+            if let Some(refiner) = &self.refiner {
+                let refined = refiner.sample(
+                    &view.cloud,
+                    &cone,
+                    cfg.grasps_per_cone,
+                    crate::sampler::RefineMode::Constrained,
+                    rng.random(),
+                    &crate::task::Silent,
+                )?;
+                out.extend(
+                    refined
+                        .grasps
+                        .iter()
+                        .map(|s| s.grasp.transformed_by(&object_from_camera)),
+                );
             }
         }
         Ok(out)
@@ -345,18 +378,34 @@ pub fn train_discriminator(
             let cvae = weights::load_cvae(&pc.sampler, &dev)?;
             let fingerprint =
                 crate::sampler::fingerprint_of(&[pc.sampler.join(weights::SAMPLER_WEIGHTS)])?;
-            if let Some(r) = recipe.as_object_mut() {
-                r.insert(
-                    "proposal_sampler".into(),
-                    serde_json::json!({"dir": pc.sampler, "sha256_12": fingerprint}),
-                );
-            } else {
-                recipe = serde_json::json!({
-                    "dataset": recipe,
-                    "proposal_sampler": {"dir": pc.sampler, "sha256_12": fingerprint},
-                });
+            if !recipe.is_object() {
+                recipe = serde_json::json!({ "dataset": recipe });
             }
-            Some(Proposer { cvae, config: pc })
+            let r = recipe.as_object_mut().expect("made an object above");
+            r.insert(
+                "proposal_sampler".into(),
+                serde_json::json!({"dir": pc.sampler, "sha256_12": fingerprint}),
+            );
+            let refiner = match &pc.refined_by {
+                None => None,
+                Some(dir) => {
+                    let refiner = crate::sampler::Sampler::load_split(&pc.sampler, dir)?;
+                    let critic =
+                        crate::sampler::fingerprint_of(
+                            &[dir.join(weights::DISCRIMINATOR_WEIGHTS)],
+                        )?;
+                    r.insert(
+                        "proposal_refiner".into(),
+                        serde_json::json!({"dir": dir, "sha256_12": critic}),
+                    );
+                    Some(refiner)
+                }
+            };
+            Some(Proposer {
+                cvae,
+                refiner,
+                config: pc,
+            })
         }
     };
     let train_pools = Pools::new(set, &train_idx, labeler, proposer.as_ref(), config, task)?;
