@@ -1,6 +1,8 @@
-//! Weight directories: `sampler.safetensors` + `sampler.json`, `discriminator.safetensors`
-//! + `discriminator.json`, and `data_recipe.json`. Each JSON holds `{"model": <config>,
-//! ...}`; anything else in it (training config, figures) is informational.
+//! Weight directories: `sampler.safetensors` + `sampler.json` + `sampler_recipe.json`,
+//! `discriminator.safetensors` + `discriminator.json` + `discriminator_recipe.json`.
+//! Each config JSON holds `{"model": <config>, ...}`; anything else in it (training
+//! config, figures) is informational. Each network has its own recipe (the data it was
+//! trained on), since the two may be trained on different datasets.
 
 use std::path::{Path, PathBuf};
 
@@ -17,7 +19,8 @@ pub const SAMPLER_WEIGHTS: &str = "sampler.safetensors";
 pub const SAMPLER_CONFIG: &str = "sampler.json";
 pub const DISCRIMINATOR_WEIGHTS: &str = "discriminator.safetensors";
 pub const DISCRIMINATOR_CONFIG: &str = "discriminator.json";
-pub const DATA_RECIPE: &str = "data_recipe.json";
+pub const SAMPLER_RECIPE: &str = "sampler_recipe.json";
+pub const DISCRIMINATOR_RECIPE: &str = "discriminator_recipe.json";
 
 /// `$CAPGRASP_WEIGHTS` if set, else the weights shipped in this crate's source tree.
 pub fn default_weights_dir() -> PathBuf {

@@ -302,7 +302,7 @@ fn sampler_training_checkpoints_and_resumes() {
             .all(|e| e.train_loss.is_finite() && e.validation_loss.is_finite())
     );
     assert!(report.epochs[2].learning_rate < report.epochs[0].learning_rate);
-    for f in ["sampler.safetensors", "sampler.json", "data_recipe.json"] {
+    for f in ["sampler.safetensors", "sampler.json", "sampler_recipe.json"] {
         assert!(dir.path().join(f).is_file(), "{f} missing");
     }
     // A different configuration cannot resume this checkpoint.
@@ -392,7 +392,7 @@ fn discriminator_trains_on_labelled_sampler_proposals() {
         3 * (4 + 2 * 3 * 2)
     );
     let recipe: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(out.path().join("data_recipe.json")).unwrap(),
+        &std::fs::read_to_string(out.path().join("discriminator_recipe.json")).unwrap(),
     )
     .unwrap();
     let fingerprint = recipe["proposal_sampler"]["sha256_12"].as_str().unwrap();
@@ -411,7 +411,7 @@ fn discriminator_trains_on_labelled_sampler_proposals() {
         3 * (4 + 2 * 3 * 3)
     );
     let recipe: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(out2.path().join("data_recipe.json")).unwrap(),
+        &std::fs::read_to_string(out2.path().join("discriminator_recipe.json")).unwrap(),
     )
     .unwrap();
     assert_eq!(

@@ -225,6 +225,8 @@ pub(crate) struct Checkpoint<'a> {
     pub dir: &'a Path,
     pub weights: &'static str,
     pub config: &'static str,
+    /// The data it was trained on (its own file: the two networks may use different data).
+    pub recipe: &'static str,
     pub state: &'static str,
 }
 
@@ -276,7 +278,7 @@ impl Checkpoint<'_> {
     ) -> Result<(), ModelError> {
         weights::save_varmap(varmap, &self.dir.join(self.weights))?;
         weights::write_json(&self.dir.join(self.config), config)?;
-        weights::write_json(&self.dir.join(weights::DATA_RECIPE), recipe)?;
+        weights::write_json(&self.dir.join(self.recipe), recipe)?;
         let s = serde_json::to_value(state).map_err(|e| ModelError::BadInput(e.to_string()))?;
         weights::write_json(&self.dir.join(self.state), &s)
     }

@@ -433,6 +433,7 @@ pub fn train_discriminator(
         dir: out,
         weights: weights::DISCRIMINATOR_WEIGHTS,
         config: weights::DISCRIMINATOR_CONFIG,
+        recipe: weights::DISCRIMINATOR_RECIPE,
         state: "discriminator_state.json",
     };
     let mut state = ckpt.start(&cfg_json, &mut varmap, resume)?;

@@ -193,6 +193,7 @@ pub fn train_sampler(
         dir: out,
         weights: weights::SAMPLER_WEIGHTS,
         config: weights::SAMPLER_CONFIG,
+        recipe: weights::SAMPLER_RECIPE,
         state: "sampler_state.json",
     };
     let mut state = ckpt.start(&cfg_json, &mut varmap, resume)?;
