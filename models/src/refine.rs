@@ -170,6 +170,7 @@ fn cross(w: &Tensor, a: &Tensor) -> candle_core::Result<Tensor> {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct RefineConfig {
     /// Metropolis-Hastings steps.
     pub mh_steps: usize,

@@ -84,12 +84,15 @@ pub struct ProposalConfig {
     pub perturb_translation: f64,
     pub perturb_rotation: f64,
     /// A weights folder with a discriminator: each cone's proposals are also drawn
-    /// through constrained refinement under it (the default `RefineConfig` and
+    /// through constrained refinement under it (with `refine` and the default
     /// ranking, as `capgrasp sample --refine constrained` does), and the refined grasps
     /// are labelled too. Relative to the working directory; its fingerprint goes into
     /// the data recipe. Absent: raw proposals only.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub refined_by: Option<std::path::PathBuf>,
+    /// The refinement settings `refined_by`'s chains run with (recorded, so that a
+    /// later change of the defaults does not change what a config reproduces).
+    pub refine: crate::refine::RefineConfig,
 }
 
 impl Default for ProposalConfig {
@@ -102,6 +105,7 @@ impl Default for ProposalConfig {
             perturb_translation: refine.mh_translation,
             perturb_rotation: refine.mh_rotation,
             refined_by: None,
+            refine: refine.clone(),
         }
     }
 }
@@ -389,7 +393,8 @@ pub fn train_discriminator(
             let refiner = match &pc.refined_by {
                 None => None,
                 Some(dir) => {
-                    let refiner = crate::sampler::Sampler::load_split(&pc.sampler, dir)?;
+                    let mut refiner = crate::sampler::Sampler::load_split(&pc.sampler, dir)?;
+                    refiner.refine = pc.refine.clone();
                     let critic =
                         crate::sampler::fingerprint_of(
                             &[dir.join(weights::DISCRIMINATOR_WEIGHTS)],
