@@ -344,6 +344,11 @@ impl GraspLabeler for CountingLabeler {
     }
 }
 
+fn read_recipe(dir: &std::path::Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("discriminator_recipe.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
 #[test]
 fn discriminator_trains_on_labelled_sampler_proposals() {
     let set = box_set(3);
@@ -391,10 +396,7 @@ fn discriminator_trains_on_labelled_sampler_proposals() {
         labeler.0.load(std::sync::atomic::Ordering::Relaxed),
         3 * (4 + 2 * 3 * 2)
     );
-    let recipe: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(out.path().join("discriminator_recipe.json")).unwrap(),
-    )
-    .unwrap();
+    let recipe = read_recipe(out.path());
     let fingerprint = recipe["proposal_sampler"]["sha256_12"].as_str().unwrap();
     assert_eq!(fingerprint.len(), 12);
     assert!(recipe.get("proposal_refiner").is_none());
@@ -410,10 +412,7 @@ fn discriminator_trains_on_labelled_sampler_proposals() {
         labeler.0.load(std::sync::atomic::Ordering::Relaxed),
         3 * (4 + 2 * 3 * 3)
     );
-    let recipe: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(out2.path().join("discriminator_recipe.json")).unwrap(),
-    )
-    .unwrap();
+    let recipe = read_recipe(out2.path());
     assert_eq!(
         recipe["proposal_refiner"]["sha256_12"]
             .as_str()

@@ -382,10 +382,11 @@ pub fn train_discriminator(
             let cvae = weights::load_cvae(&pc.sampler, &dev)?;
             let fingerprint =
                 crate::sampler::fingerprint_of(&[pc.sampler.join(weights::SAMPLER_WEIGHTS)])?;
-            if !recipe.is_object() {
-                recipe = serde_json::json!({ "dataset": recipe });
-            }
-            let r = recipe.as_object_mut().expect("made an object above");
+            // The dataset's recipe, with what else this run draws on beside it.
+            let mut r = match recipe {
+                serde_json::Value::Object(map) => map,
+                other => serde_json::Map::from_iter([("dataset".to_string(), other)]),
+            };
             r.insert(
                 "proposal_sampler".into(),
                 serde_json::json!({"dir": pc.sampler, "sha256_12": fingerprint}),
@@ -406,6 +407,7 @@ pub fn train_discriminator(
                     Some(refiner)
                 }
             };
+            recipe = serde_json::Value::Object(r);
             Some(Proposer {
                 cvae,
                 refiner,

@@ -5,8 +5,9 @@
 //! resumed run draws the same batches), a validation loss each epoch on held-out
 //! objects, and a checkpoint after every epoch: `<net>.safetensors`, `<net>.json`
 //! (`{"model", "training", ...}`), `<net>_state.json` (epochs done, loss history) and
-//! `<net>_recipe.json` (the dataset's recipe and evaluator, and what else the run drew on). Resuming restores the weights, the epoch and the schedule; the
-//! AdamW moment estimates restart from zero (candle does not expose them).
+//! `<net>_recipe.json` (the dataset's recipe and evaluator, and what else the run drew
+//! on). Resuming restores the weights, the epoch and the schedule; the AdamW moment
+//! estimates restart from zero (candle does not expose them).
 
 mod common;
 pub mod discriminator;
