@@ -398,6 +398,72 @@ pub fn random_views(
     views
 }
 
+/// `count` fused-scan clouds: the object's whole outer surface as a multi-view scan
+/// fusion gives it (area-weighted samples, Gaussian noise of `noise_sigma` metres,
+/// farthest point sampling to `points`), each in a random frame (a rotation of the
+/// object frame, so grasps map as for camera views) and centred. Surface buried inside
+/// another part of a union is never sampled.
+pub fn fused_views(
+    object: &ObjectMesh,
+    count: usize,
+    points: usize,
+    noise_sigma: f64,
+    seed: u64,
+) -> Vec<View> {
+    (0..count)
+        .filter_map(|v| {
+            let mut rng = ChaCha8Rng::seed_from_u64(crate::seeds::mix(seed, v as u64));
+            let dense = points.saturating_mul(8);
+            let areas: Vec<f64> = object.parts.iter().map(|p| p.area()).collect();
+            let total: f64 = areas.iter().sum();
+            let mut pts: Vec<Point3<f32>> = Vec::with_capacity(dense);
+            let noise = Normal::new(0.0, noise_sigma.max(0.0)).expect("finite sigma");
+            for (i, part) in object.parts.iter().enumerate() {
+                let n = (dense as f64 * areas[i] / total).ceil() as usize;
+                let (samples, _) =
+                    capgrasp_scan::sample_surface(&part.vertices, &part.triangles, n, rng.random());
+                let multi = object.parts.len() > 1;
+                for p in samples {
+                    if multi && object.inside_other_part(&p, Some(i)) {
+                        continue;
+                    }
+                    let jitter = Vector3::from_fn(|_, _| noise.sample(&mut rng) as f32);
+                    pts.push(p + jitter);
+                }
+            }
+            if pts.is_empty() {
+                return None;
+            }
+            // A normalised 4-D Gaussian is a uniformly distributed rotation.
+            let unit = Normal::new(0.0, 1.0).expect("unit normal");
+            let rotation = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                unit.sample(&mut rng) + 1e-12,
+                unit.sample(&mut rng),
+                unit.sample(&mut rng),
+                unit.sample(&mut rng),
+            ));
+            let cam_from_obj = Isometry3::from_parts(Translation3::identity(), rotation);
+            let rotated: Vec<Point3<f32>> = pts
+                .iter()
+                .map(|p| (cam_from_obj * p.cast::<f64>()).cast::<f32>())
+                .collect();
+            let idx = capgrasp_scan::farthest_point_sample(&rotated, points, rng.random());
+            let chosen: Vec<Point3<f32>> = idx.iter().map(|&i| rotated[i]).collect();
+            let centroid = chosen
+                .iter()
+                .fold(Vector3::zeros(), |s, p| s + p.coords.cast::<f64>())
+                / chosen.len() as f64;
+            let c32 = centroid.cast::<f32>();
+            Some(View {
+                cloud: chosen.iter().map(|p| p - c32).collect(),
+                cam_from_obj,
+                centroid,
+                visible_pixels: rotated.len(),
+            })
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -519,5 +585,34 @@ mod tests {
         c.intrinsics.fx = -1.0;
         assert!(c.validate().is_err());
         assert!(CameraConfig::default().validate().is_ok());
+    }
+
+    #[test]
+    fn fused_views_cover_the_outer_surface_only() {
+        let o = obj(ShapeKind::Union, 2);
+        assert!(o.parts.len() > 1);
+        let views = fused_views(&o, 2, 512, 0.0, 9);
+        assert_eq!(views.len(), 2);
+        assert_eq!(views, fused_views(&o, 2, 512, 0.0, 9), "deterministic");
+        for v in &views {
+            assert_eq!(v.cloud.len(), 512);
+            let obj_from_view = v.view_from_obj().inverse();
+            let mean = v
+                .cloud
+                .iter()
+                .fold(Vector3::zeros(), |s, p| s + p.coords.cast::<f64>())
+                / v.cloud.len() as f64;
+            assert!(mean.norm() < 1e-5, "centred: {mean:?}");
+            for p in &v.cloud {
+                let q = (obj_from_view * p.cast::<f64>()).cast::<f32>();
+                // Never buried: a point inside another part whichever part it lies on
+                // is buried (a buried point on part i's surface is inside another part
+                // for `except = i`, and, about half the time, also for the others).
+                let buried = (0..o.parts.len()).all(|i| o.inside_other_part(&q, Some(i)));
+                assert!(!buried, "{q:?} is buried");
+            }
+        }
+        // Different frames per view: the views are random rotations.
+        assert_ne!(views[0].cam_from_obj, views[1].cam_from_obj);
     }
 }

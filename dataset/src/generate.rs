@@ -13,7 +13,7 @@ use capgrasp_models::Grasp;
 use capgrasp_models::task::{Cancelled, Task};
 
 use crate::antipodal::{antipodal_grasps_with, random_grasps_near};
-use crate::camera::random_views;
+use crate::camera::{fused_views, random_views};
 use crate::error::DatasetError;
 use crate::format::{
     DecidingStage, FORMAT_VERSION, GraspSource, LabelledGrasp, Manifest, ObjectData, ObjectEntry,
@@ -150,12 +150,19 @@ pub fn make_object(
     config.stage = entry.label_stage;
     let grasps = label(&object, &cands, &config, task)?;
     task.checkpoint(0.95, "rendering views")?;
-    let views = random_views(
+    let mut views = random_views(
         &object,
         &recipe.camera,
         recipe.views_per_object,
         seeds::mix(entry.seed, 4),
     );
+    views.extend(fused_views(
+        &object,
+        recipe.fused_views_per_object,
+        recipe.camera.points,
+        recipe.fused_noise,
+        seeds::mix(entry.seed, 5),
+    ));
     Ok(ObjectData {
         parts: object.parts.clone(),
         grasps,

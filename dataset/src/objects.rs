@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::error::DatasetError;
+use crate::families::Family;
 use crate::mesh::{Mesh, ObjectMesh};
 use crate::procedural::{self, ShapeKind};
 
@@ -14,6 +15,11 @@ use crate::procedural::{self, ShapeKind};
 pub enum ObjectSpec {
     Procedural {
         kind: ShapeKind,
+        seed: u64,
+    },
+    /// An object of a shape family ([`crate::families`]).
+    Family {
+        family: Family,
         seed: u64,
     },
     /// A mesh file (OBJ, STL, PLY); `scale` is metres per file unit.
@@ -28,6 +34,7 @@ impl ObjectSpec {
     pub fn label(&self) -> String {
         match self {
             ObjectSpec::Procedural { kind, .. } => kind.name().to_string(),
+            ObjectSpec::Family { family, .. } => family.name().to_string(),
             ObjectSpec::File { path, .. } => path
                 .file_stem()
                 .map(|s| {
@@ -42,7 +49,7 @@ impl ObjectSpec {
 
     pub fn scale(&self) -> f64 {
         match self {
-            ObjectSpec::Procedural { .. } => 1.0,
+            ObjectSpec::Procedural { .. } | ObjectSpec::Family { .. } => 1.0,
             ObjectSpec::File { scale, .. } => *scale,
         }
     }
@@ -51,6 +58,7 @@ impl ObjectSpec {
     pub fn load_parts(&self) -> Result<Vec<Mesh>, DatasetError> {
         match self {
             ObjectSpec::Procedural { kind, seed } => Ok(procedural::generate(*kind, *seed)),
+            ObjectSpec::Family { family, seed } => Ok(family.generate(*seed)),
             ObjectSpec::File { path, scale } => Ok(vec![load_mesh_file(path, *scale)?]),
         }
     }
@@ -67,6 +75,9 @@ impl ObjectSpec {
         match self {
             ObjectSpec::Procedural { kind, seed } => {
                 format!("procedural {} (seed {seed})", kind.name())
+            }
+            ObjectSpec::Family { family, seed } => {
+                format!("{} family (seed {seed})", family.name())
             }
             ObjectSpec::File { path, scale } => format!("{} (scale {scale})", path.display()),
         }

@@ -9,6 +9,7 @@ use capgrasp_sim::{EvalConfig, Stage};
 use crate::antipodal::AntipodalConfig;
 use crate::camera::CameraConfig;
 use crate::error::DatasetError;
+use crate::families::Family;
 use crate::format::{ObjectEntry, Split};
 use crate::objects::{self, ObjectSpec};
 use crate::seeds;
@@ -19,6 +20,12 @@ use crate::seeds;
 pub enum ObjectSource {
     /// `count` procedural objects, the shape kinds in turn.
     Procedural {
+        count: usize,
+    },
+    /// `count` objects of these shape families, the families in turn
+    /// ([`crate::families`]).
+    Families {
+        families: Vec<Family>,
         count: usize,
     },
     /// The mesh files of a folder in name order, after skipping `skip`, at most `limit`.
@@ -44,13 +51,42 @@ fn yes() -> bool {
 }
 
 impl ObjectSource {
-    /// Parses the CLI form: `procedural:N`, a folder, or a file; `scale` applies to files.
+    /// Parses the CLI form: `procedural:N`, `families:NAMES:N` (comma-separated family
+    /// names, or `training`, `held-out`, `all`), a folder, or a file; `scale` applies
+    /// to files.
     pub fn parse(s: &str, scale: f64) -> Result<Self, DatasetError> {
         if let Some(n) = s.strip_prefix("procedural:") {
             let count = n.parse().map_err(|_| {
                 DatasetError::BadInput(format!("in {s:?}: {n:?} is not a number of objects"))
             })?;
             return Ok(ObjectSource::Procedural { count });
+        }
+        if let Some(rest) = s.strip_prefix("families:") {
+            let bad = |m: String| DatasetError::BadInput(format!("in {s:?}: {m}"));
+            let (names, n) = rest
+                .rsplit_once(':')
+                .ok_or_else(|| bad("expected families:NAMES:N".into()))?;
+            let count = n
+                .parse()
+                .map_err(|_| bad(format!("{n:?} is not a number of objects")))?;
+            let families = match names {
+                "training" => Family::training(),
+                "held-out" => Family::HELD_OUT.to_vec(),
+                "all" => Family::ALL.to_vec(),
+                list => list
+                    .split(',')
+                    .map(|name| {
+                        Family::from_name(name).ok_or_else(|| {
+                            let known: Vec<&str> = Family::ALL.iter().map(|f| f.name()).collect();
+                            bad(format!(
+                                "unknown family {name:?} (families: {}; or training, held-out, all)",
+                                known.join(", ")
+                            ))
+                        })
+                    })
+                    .collect::<Result<Vec<_>, _>>()?,
+            };
+            return Ok(ObjectSource::Families { families, count });
         }
         let path = PathBuf::from(s);
         if path.is_dir() {
@@ -86,6 +122,11 @@ pub struct Recipe {
     /// Random candidates put their pad centre within this distance (m) of the surface.
     pub negative_radius: f64,
     pub views_per_object: usize,
+    /// Fused-scan clouds per object (the whole outer surface, as a multi-view scan
+    /// gives it), stored after the camera views.
+    pub fused_views_per_object: usize,
+    /// Noise of fused-scan points, metres (Gaussian per coordinate).
+    pub fused_noise: f64,
     pub camera: CameraConfig,
     pub antipodal: AntipodalConfig,
     /// The evaluator (capgrasp-sim) configuration; its seed is replaced per object.
@@ -105,6 +146,8 @@ impl Default for Recipe {
             antipodal_fraction: 0.8,
             negative_radius: 0.02,
             views_per_object: 20,
+            fused_views_per_object: 0,
+            fused_noise: 0.0005,
             camera: CameraConfig::default(),
             antipodal: AntipodalConfig::default(),
             evaluator: EvalConfig::default(),
@@ -142,6 +185,43 @@ impl Recipe {
         }
     }
 
+    /// The shape-family recipe behind the generalisation suite (docs/datasets.md):
+    /// `train_count` objects of the training families; held out, `held_out_per_family`
+    /// objects of every held-out family ([`Family::HELD_OUT`], never trained on) and
+    /// as many objects again of unseen seeds of the training families (in turn). Each object gets camera views and
+    /// fused-scan clouds, so both kinds of input are trained and tested.
+    pub fn generalisation(train_count: usize, held_out_per_family: usize) -> Self {
+        let training = Family::training();
+        Self {
+            train: vec![ObjectSource::Families {
+                families: training.clone(),
+                count: train_count,
+            }],
+            held_out: vec![
+                ObjectSource::Families {
+                    families: Family::HELD_OUT.to_vec(),
+                    count: held_out_per_family * Family::HELD_OUT.len(),
+                },
+                ObjectSource::Families {
+                    count: held_out_per_family * Family::HELD_OUT.len(),
+                    families: training,
+                },
+            ],
+            grasps_per_object: 400,
+            // The physics stage costs ~15x the analytic one per object (its convex
+            // decomposition); the analytic stage agrees with FleX about as well
+            // (docs/simulation.md), so a share of objects gets physics labels.
+            physics_fraction: 0.3,
+            views_per_object: 8,
+            fused_views_per_object: 4,
+            antipodal: AntipodalConfig {
+                collision_free_tries: 8,
+                ..AntipodalConfig::default()
+            },
+            ..Self::default()
+        }
+    }
+
     pub fn validate(&self) -> Result<(), DatasetError> {
         let bad = |m: String| Err(DatasetError::BadInput(m));
         if self.train.is_empty() && self.held_out.is_empty() {
@@ -152,6 +232,25 @@ impl Recipe {
                 "grasps per object {} must be in 1..=1000000",
                 self.grasps_per_object
             ));
+        }
+        if self.fused_views_per_object > 10_000 {
+            return bad(format!(
+                "fused views per object {} must be at most 10000",
+                self.fused_views_per_object
+            ));
+        }
+        if !(self.fused_noise >= 0.0 && self.fused_noise <= 0.01) {
+            return bad(format!(
+                "fused_noise {} must be in [0, 0.01] m",
+                self.fused_noise
+            ));
+        }
+        for src in self.train.iter().chain(&self.held_out) {
+            if let ObjectSource::Families { families, .. } = src
+                && families.is_empty()
+            {
+                return bad("a families source names no family".into());
+            }
         }
         if self.views_per_object > 10_000 {
             return bad(format!(
@@ -192,6 +291,7 @@ impl Recipe {
             };
             let split_seed = seeds::stream(self.seed, split_name);
             let mut procedural_index = 0usize;
+            let mut family_index = 0usize;
             let mut specs = Vec::new();
             for src in sources {
                 match src {
@@ -200,6 +300,16 @@ impl Recipe {
                             let seed = seeds::mix(split_seed ^ 0x9a0c, procedural_index as u64);
                             specs.push(objects::procedural_spec(procedural_index, seed));
                             procedural_index += 1;
+                        }
+                    }
+                    ObjectSource::Families { families, count } => {
+                        for i in 0..*count {
+                            let seed = seeds::mix(split_seed ^ 0xfa31, family_index as u64);
+                            specs.push(ObjectSpec::Family {
+                                family: families[i % families.len()],
+                                seed,
+                            });
+                            family_index += 1;
                         }
                     }
                     ObjectSource::Directory {

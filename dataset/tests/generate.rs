@@ -210,3 +210,60 @@ fn the_sim_labeler_reproduces_the_stored_labels_and_trains_the_discriminator() {
     .unwrap_err();
     assert!(err.is_bad_input(), "{err}");
 }
+
+#[test]
+fn a_families_recipe_holds_out_whole_families_and_stores_fused_scans() {
+    use capgrasp_dataset::Family;
+    use capgrasp_dataset::objects::ObjectSpec;
+    let mut r = Recipe::generalisation(4, 1);
+    r.grasps_per_object = 16;
+    r.views_per_object = 1;
+    r.fused_views_per_object = 2;
+    r.physics_fraction = 0.0;
+    r.camera.points = 128;
+    let (entries, excluded) = r.expand().unwrap();
+    assert!(excluded.is_empty());
+    let family = |e: &capgrasp_dataset::ObjectEntry| match &e.source {
+        ObjectSpec::Family { family, .. } => *family,
+        other => panic!("not a family object: {other:?}"),
+    };
+    let train: Vec<_> = entries.iter().filter(|e| e.split == Split::Train).collect();
+    let held: Vec<_> = entries
+        .iter()
+        .filter(|e| e.split == Split::HeldOut)
+        .collect();
+    assert_eq!(train.len(), 4);
+    assert_eq!(held.len(), 2 * Family::HELD_OUT.len());
+    assert!(train.iter().all(|e| !Family::HELD_OUT.contains(&family(e))));
+    for f in Family::HELD_OUT {
+        assert!(
+            held.iter().any(|e| family(e) == f),
+            "{f:?} is in the held-out split"
+        );
+    }
+    // Unseen seeds of trained families: no (family, seed) is in both splits.
+    for t in &train {
+        assert!(held.iter().all(|h| h.source != t.source));
+    }
+
+    let tmp = tempfile::tempdir().unwrap();
+    let mut small = r.clone();
+    small.held_out.truncate(1);
+    small.held_out[0] = ObjectSource::Families {
+        families: vec![Family::Cup],
+        count: 1,
+    };
+    let report = generate(&small, tmp.path(), &Silent).unwrap();
+    assert_eq!(report.generated, 5);
+    let ds = Dataset::open(tmp.path()).unwrap();
+    for entry in ds.completed() {
+        let data = ds.object(entry).unwrap();
+        assert_eq!(
+            data.views.len(),
+            1 + 2,
+            "{}: camera + fused views",
+            entry.name
+        );
+        assert!(data.views.iter().all(|v| v.cloud.len() == 128));
+    }
+}

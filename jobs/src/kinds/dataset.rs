@@ -63,7 +63,7 @@ impl GenerateDataset {
                 ObjectSource::Directory { path, .. } | ObjectSource::File { path, .. } => {
                     *path = self.data_dir.join(&*path);
                 }
-                ObjectSource::Procedural { .. } => {}
+                ObjectSource::Procedural { .. } | ObjectSource::Families { .. } => {}
             }
         }
         recipe
@@ -150,7 +150,7 @@ impl JobKind for GenerateDataset {
                         ));
                     }
                 }
-                ObjectSource::Procedural { .. } => {}
+                ObjectSource::Procedural { .. } | ObjectSource::Families { .. } => {}
             }
         }
         p.recipe.validate().map_err(|e| format!("recipe: {e}"))?;
@@ -160,7 +160,7 @@ impl JobKind for GenerateDataset {
             .iter()
             .chain(&p.recipe.held_out)
             .map(|s| match s {
-                ObjectSource::Procedural { count } => *count,
+                ObjectSource::Procedural { count } | ObjectSource::Families { count, .. } => *count,
                 _ => 1,
             })
             .sum();

@@ -55,6 +55,19 @@ pub struct GenerateArgs {
     /// Share of objects labelled with the physics stage (the others analytically only).
     #[arg(long)]
     pub physics_fraction: Option<f64>,
+    /// Fused-scan clouds (whole outer surface) per object, after the camera views.
+    #[arg(long)]
+    pub fused_views: Option<usize>,
+    /// Start from a named recipe: `generalisation` (shape families with whole families
+    /// held out; docs/datasets.md). Sized by --train-objects and --held-out-per-family.
+    #[arg(long, value_parser = ["generalisation"])]
+    pub preset: Option<String>,
+    /// With --preset generalisation: training objects.
+    #[arg(long, default_value_t = 1500)]
+    pub train_objects: usize,
+    /// With --preset generalisation: held-out objects per family.
+    #[arg(long, default_value_t = 3)]
+    pub held_out_per_family: usize,
 }
 
 #[derive(clap::Args, Debug)]
@@ -83,18 +96,24 @@ fn dataset_error(e: DatasetError) -> CliError {
 }
 
 fn build_recipe(a: &GenerateArgs) -> Result<Recipe, CliError> {
-    let mut recipe = match &a.recipe {
-        Some(p) => {
+    let mut recipe = match (&a.recipe, a.preset.as_deref()) {
+        (Some(_), Some(_)) => {
+            return Err(CliError::bad_input(
+                "give either --recipe or --preset, not both",
+            ));
+        }
+        (None, Some(_)) => Recipe::generalisation(a.train_objects, a.held_out_per_family),
+        (Some(p), None) => {
             let text = std::fs::read_to_string(p).map_err(|e| {
                 CliError::bad_input(format!("cannot read recipe {}: {e}", p.display()))
             })?;
             serde_json::from_str(&text)
                 .map_err(|e| CliError::bad_input(format!("invalid recipe {}: {e}", p.display())))?
         }
-        None if a.objects.is_empty() => Recipe::default_recipe(std::path::Path::new(
+        (None, None) if a.objects.is_empty() => Recipe::default_recipe(std::path::Path::new(
             capgrasp_dataset::recipe::SHARED_RANDOM_MESHES,
         )),
-        None => Recipe::default(),
+        (None, None) => Recipe::default(),
     };
     let parse = |v: &[String]| -> Result<Vec<ObjectSource>, CliError> {
         v.iter()
@@ -118,6 +137,9 @@ fn build_recipe(a: &GenerateArgs) -> Result<Recipe, CliError> {
     }
     if let Some(f) = a.physics_fraction {
         recipe.physics_fraction = f;
+    }
+    if let Some(v) = a.fused_views {
+        recipe.fused_views_per_object = v;
     }
     Ok(recipe)
 }
