@@ -258,6 +258,7 @@ mod tests {
                 success: *success,
                 in_cone: true,
                 covers: covers.to_vec(),
+                physics_decided: None,
             })
             .collect();
         UnitRecord {

@@ -15,6 +15,7 @@ pub mod error;
 pub mod object;
 pub mod record;
 pub mod runner;
+pub mod suite;
 
 pub use aggregate::{CurveSummary, MethodAlphaRow, ObjectMethodRow, Summary, aggregate};
 pub use config::{
@@ -23,7 +24,9 @@ pub use config::{
 pub use discriminator::{DiscriminatorReport, discriminator_auc};
 pub use error::BenchError;
 pub use object::{
-    BenchObject, CloudSource, ObjectPick, SURFACE_POINTS, load_held_out, pick_indices,
+    BenchObject, CloudSource, FUSED_NOISE_M, FUSED_POINTS, ObjectPick, SURFACE_POINTS,
+    load_held_out, load_held_out_where, pick_indices,
 };
 pub use record::{GraspOutcome, ResultsDir, UnitKey, UnitRecord};
 pub use runner::{RunReport, run};
+pub use suite::{SuiteConfig, SuiteGroup, SuiteReport, SuiteRow, run_suite};

@@ -3,9 +3,12 @@
 
 use std::path::Path;
 
-use capgrasp_dataset::format::{Dataset, Split};
+use capgrasp_dataset::format::{Dataset, ObjectEntry, Split};
 use capgrasp_models::Grasp;
-use nalgebra::{Isometry3, Point3};
+use nalgebra::{Isometry3, Point3, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 use crate::method::{ObjectInput, TriangleMesh};
@@ -96,10 +99,18 @@ pub enum CloudSource {
     /// Points sampled uniformly over the whole mesh surface, with face normals, in the
     /// same frame as the view (for samplers that need both sides of an object).
     Surface,
+    /// What a fused multi-view scan gives a user: [`FUSED_POINTS`] points over the
+    /// whole outer surface with [`FUSED_NOISE_M`] of Gaussian noise, no normals and no
+    /// mesh, in the same frame as the view.
+    Fused,
 }
 
 /// Points of a [`CloudSource::Surface`] cloud.
 pub const SURFACE_POINTS: usize = 2048;
+/// Points of a [`CloudSource::Fused`] cloud (what `capgrasp sample` gets from a scan).
+pub const FUSED_POINTS: usize = 4096;
+/// Per-coordinate noise of a [`CloudSource::Fused`] cloud, metres.
+pub const FUSED_NOISE_M: f64 = 0.0005;
 
 impl std::str::FromStr for CloudSource {
     type Err = String;
@@ -107,7 +118,10 @@ impl std::str::FromStr for CloudSource {
         match s {
             "view" => Ok(Self::View),
             "surface" => Ok(Self::Surface),
-            _ => Err(format!("unknown cloud source {s:?}: use view or surface")),
+            "fused" => Ok(Self::Fused),
+            _ => Err(format!(
+                "unknown cloud source {s:?}: use view, surface or fused"
+            )),
         }
     }
 }
@@ -155,10 +169,22 @@ pub fn load_held_out(
     pick: ObjectPick,
     source: CloudSource,
 ) -> Result<Vec<BenchObject>, BenchError> {
+    load_held_out_where(dir, max_objects, pick, source, &|_| true)
+}
+
+/// [`load_held_out`] restricted to the held-out entries `keep` accepts (e.g. the
+/// objects of some shape families).
+pub fn load_held_out_where(
+    dir: &Path,
+    max_objects: Option<usize>,
+    pick: ObjectPick,
+    source: CloudSource,
+    keep: &dyn Fn(&ObjectEntry) -> bool,
+) -> Result<Vec<BenchObject>, BenchError> {
     let dataset = Dataset::open(dir).map_err(|e| BenchError::BadInput(e.to_string()))?;
     let held_out: Vec<_> = dataset
         .completed()
-        .filter(|e| e.split == Split::HeldOut)
+        .filter(|e| e.split == Split::HeldOut && keep(e))
         .collect();
     let entries: Vec<_> = pick_indices(held_out.len(), max_objects, pick)
         .into_iter()
@@ -187,6 +213,24 @@ pub fn load_held_out(
                     normals: None,
                     mesh: None,
                 },
+                CloudSource::Fused => {
+                    let v32: Vec<Point3<f32>> = vertices.iter().map(|v| v.cast()).collect();
+                    let (points, _) =
+                        capgrasp_scan::sample_surface(&v32, &triangles, FUSED_POINTS, entry.seed);
+                    let mut rng = ChaCha8Rng::seed_from_u64(entry.seed ^ 0xf05e_d5ca);
+                    let noise = Normal::new(0.0, FUSED_NOISE_M).expect("finite sigma");
+                    ObjectInput {
+                        cloud: points
+                            .iter()
+                            .map(|p| {
+                                let q = frame * p.cast::<f64>();
+                                (q + Vector3::from_fn(|_, _| noise.sample(&mut rng))).cast()
+                            })
+                            .collect(),
+                        normals: None,
+                        mesh: None,
+                    }
+                }
                 CloudSource::Surface => {
                     let v32: Vec<Point3<f32>> = vertices.iter().map(|v| v.cast()).collect();
                     let (points, normals) =

@@ -24,6 +24,11 @@ pub struct GraspOutcome {
     /// Indices into the object's ground-truth grasps (all in this unit's sector) that
     /// this grasp covers.
     pub covers: Vec<u32>,
+    /// Whether the physics stage decided the outcome (the analytic stage passed it):
+    /// the grasps a critic must judge beyond collision checking. `None` in records
+    /// written before it was stored.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub physics_decided: Option<bool>,
 }
 
 /// The result of one (object, method, alpha, sector).

@@ -251,6 +251,10 @@ fn run_unit(
                             .covers(&g.grasp, &object.ground_truth[t as usize])
                     })
                     .collect(),
+                physics_decided: Some(matches!(
+                    s.decided_by,
+                    capgrasp_sim::evaluate::DecidedBy::Physics
+                )),
             }
         })
         .collect();

@@ -10,7 +10,7 @@ use super::progress::ProgressTask;
 use capgrasp_methods::Registry;
 use capgrasp_methods::benchmark::{
     self, BenchConfig, BenchError, BenchRequest, CloudSource, DEFAULT_GRASPS_PER_SECTOR,
-    ObjectPick, ResultsDir, RunReport,
+    ObjectPick, ResultsDir, RunReport, SuiteConfig, run_suite,
 };
 use capgrasp_methods::sectors::SECTOR_COUNT;
 use capgrasp_sim::Stage;
@@ -77,6 +77,12 @@ pub struct RunArgs {
     /// shipped weights).
     #[arg(long)]
     pub weights: Option<PathBuf>,
+    /// Run a named suite instead of the sector protocol: `generalisation` (held-out
+    /// shape families and unseen seeds, depth views and fused scans, alpha 30 and 60,
+    /// 200 grasps per cone; docs/benchmark.md). --objects caps the objects per group;
+    /// --methods, --seed, --stage, --grasps-per-sector and --out apply.
+    #[arg(long, value_parser = ["generalisation"])]
+    pub suite: Option<String>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -125,6 +131,9 @@ fn run_benchmark(args: RunArgs) -> Result<Report, CliError> {
         .clone()
         .unwrap_or_else(capgrasp_models::weights::default_weights_dir);
     let registry = Registry::standard(Some(&weights));
+    if args.suite.is_some() {
+        return run_generalisation_suite(&args, &dataset, &registry);
+    }
     let config = BenchConfig::from_request(
         BenchRequest {
             methods: args.methods.clone(),
@@ -160,6 +169,55 @@ fn run_benchmark(args: RunArgs) -> Result<Report, CliError> {
         human: human(&report, &out),
         json: json(&report, &args, &out),
     })
+}
+
+fn run_generalisation_suite(
+    args: &RunArgs,
+    dataset: &Path,
+    registry: &Registry,
+) -> Result<Report, CliError> {
+    let methods = if args.methods.is_empty() {
+        registry.names().iter().map(|m| m.to_string()).collect()
+    } else {
+        args.methods.clone()
+    };
+    let mut config = SuiteConfig::new(methods, args.seed);
+    if args.grasps_per_sector != DEFAULT_GRASPS_PER_SECTOR {
+        config.bench.grasps_per_sector = args.grasps_per_sector;
+    }
+    if let Some(stage) = args.stage {
+        config.bench.eval.stage = stage;
+    }
+    if args.objects == Some(0) {
+        return Err(CliError::bad_input("--objects must be at least 1"));
+    }
+    config.max_objects = args.objects;
+    let out = args.out.clone().unwrap_or_else(|| {
+        let name = dataset
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "dataset".into());
+        PathBuf::from("bench-results").join(format!(
+            "{name}-generalisation-k{}-seed{}",
+            config.bench.grasps_per_sector, config.bench.seed
+        ))
+    });
+    let task = ProgressTask::new();
+    let report = run_suite(dataset, registry, &config, &out, &task).map_err(to_cli)?;
+    task.finish();
+    let human = format!(
+        "generalisation suite: {} grasps per cone, alphas {:?}, sectors {:?}, seed {}; {:.1} s; results in {}\n\n{}",
+        config.bench.grasps_per_sector,
+        config.bench.alphas_deg,
+        config.bench.sectors,
+        config.bench.seed,
+        report.elapsed_s,
+        out.display(),
+        report.markdown_table()
+    );
+    let mut json = serde_json::to_value(&report).map_err(|e| CliError::Failed(e.into()))?;
+    json["out"] = serde_json::json!(out.display().to_string());
+    Ok(Report { human, json })
 }
 
 fn json(r: &RunReport, args: &RunArgs, out: &std::path::Path) -> serde_json::Value {
