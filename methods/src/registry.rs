@@ -19,10 +19,11 @@ pub struct Registry {
 }
 
 /// The CAPGrasp variants, registered together from one set of weights.
-const CAPGRASP_VARIANTS: [RefineMode; 3] = [
+const CAPGRASP_VARIANTS: [RefineMode; 4] = [
     RefineMode::None,
     RefineMode::Unconstrained,
     RefineMode::Constrained,
+    RefineMode::Gradient,
 ];
 
 impl Registry {
@@ -119,5 +120,24 @@ mod tests {
             let e = r.get(name).err().unwrap().to_string();
             assert!(e.contains("not available"), "{e}");
         }
+    }
+
+    #[test]
+    fn every_capgrasp_variant_is_registered_with_the_shipped_weights() {
+        let weights = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/weights");
+        let r = Registry::standard(Some(&weights));
+        for mode in [
+            RefineMode::None,
+            RefineMode::Unconstrained,
+            RefineMode::Constrained,
+            RefineMode::Gradient,
+        ] {
+            let name = crate::capgrasp::variant_name(mode);
+            assert!(r.get(name).is_ok(), "{name} is not registered");
+        }
+        // Without weights every variant says why it is missing.
+        let none = Registry::standard(None);
+        let e = none.get("capgrasp-gr").err().unwrap().to_string();
+        assert!(e.contains("no weights"), "{e}");
     }
 }
