@@ -41,6 +41,8 @@ pub struct JobContext {
     attempt: u32,
     pub(crate) state: std::sync::Arc<RunState>,
     io: Option<Io>,
+    /// The job record's project (`None` for a job outside projects).
+    project_id: Option<String>,
 }
 
 impl JobContext {
@@ -55,7 +57,15 @@ impl JobContext {
             attempt,
             state,
             io,
+            project_id: None,
         }
+    }
+
+    /// The same context for a job placed in `project_id`: the kinds read only rows of
+    /// that project, and its datasets and weights from its folder.
+    pub fn in_project(mut self, project_id: Option<String>) -> Self {
+        self.project_id = project_id;
+        self
     }
 
     /// A context not attached to any queue (for calling a kind's handler directly in tests
@@ -79,6 +89,11 @@ impl JobContext {
             JobFailure::permanent("this job needs the database, but runs without one")
         })?;
         io.runtime.block_on(f(io.db.clone())).map_err(Into::into)
+    }
+
+    /// The project the job acts in (`None` for a job outside projects).
+    pub fn project_id(&self) -> Option<&str> {
+        self.project_id.as_deref()
     }
 
     pub fn job_id(&self) -> JobId {

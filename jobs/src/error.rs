@@ -18,6 +18,10 @@ pub enum JobError {
         "idempotency key '{key}' was already used for job {existing} with a different kind or payload"
     )]
     IdempotencyConflict { key: String, existing: JobId },
+    /// A row the payload names does not exist in the job's project (HTTP 404, worded
+    /// like a missing row: the same answer whether it is absent or another project's).
+    #[error("no {what} {id} in the job's project")]
+    InputNotFound { what: &'static str, id: i64 },
     /// No job with this id (HTTP 404).
     #[error("job {0} not found")]
     NotFound(JobId),

@@ -53,6 +53,33 @@ impl From<sqlx::Error> for JobFailure {
     }
 }
 
+/// A stored row a payload names by id. The queue checks at enqueue that each one belongs
+/// to the job's project (a row of another project is refused exactly like a missing
+/// one), and the kinds load them through the same check when they run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reference {
+    Object(i64),
+    GraspSet(i64),
+    Constraint(i64),
+}
+
+impl Reference {
+    /// What the row is, as error messages name it (`"object"`, `"grasp set"`, ...).
+    pub fn what(self) -> &'static str {
+        match self {
+            Reference::Object(_) => "object",
+            Reference::GraspSet(_) => "grasp set",
+            Reference::Constraint(_) => "constraint",
+        }
+    }
+
+    pub fn id(self) -> i64 {
+        match self {
+            Reference::Object(id) | Reference::GraspSet(id) | Reference::Constraint(id) => id,
+        }
+    }
+}
+
 /// What the commit step gets: the open transaction and which job it finishes.
 pub struct CommitContext<'a> {
     /// The transaction that also marks the job finished: write results here only.
@@ -80,9 +107,23 @@ pub trait JobKind: Send + Sync + 'static {
         None
     }
 
-    /// Checks beyond the payload's type (ranges, consistency), run at enqueue.
-    fn validate(&self, _payload: &Self::Payload) -> Result<(), String> {
+    /// Whether a job of this kind takes the machine for long (every core, minutes to
+    /// hours) or writes to the server's data folder. The server decides who may enqueue
+    /// such kinds.
+    fn heavy(&self) -> bool {
+        false
+    }
+
+    /// Checks beyond the payload's type (ranges, consistency), run at enqueue. `project`
+    /// is the project the job is placed in (`None` for a job outside projects).
+    fn validate(&self, _payload: &Self::Payload, _project: Option<&str>) -> Result<(), String> {
         Ok(())
+    }
+
+    /// The stored rows the payload names. At enqueue the queue refuses the job unless
+    /// every one exists in the job's project.
+    fn references(&self, _payload: &Self::Payload) -> Vec<Reference> {
+        Vec::new()
     }
 
     /// The work, on a blocking thread. Report progress and check cancellation through
@@ -106,7 +147,9 @@ pub(crate) type ErasedOutput = Box<dyn Any + Send>;
 /// A [`JobKind`] with its types erased, so the registry can hold all kinds together.
 pub(crate) trait ErasedKind: Send + Sync {
     fn concurrency_limit(&self) -> Option<u32>;
-    fn check(&self, payload: &Value) -> Result<(), String>;
+    fn heavy(&self) -> bool;
+    /// Parse and validate; the rows the payload names.
+    fn check(&self, payload: &Value, project: Option<&str>) -> Result<Vec<Reference>, String>;
     fn run(&self, payload: Value, ctx: &JobContext) -> Result<ErasedOutput, JobFailure>;
     fn commit<'a>(
         &'a self,
@@ -128,9 +171,14 @@ impl<K: JobKind> ErasedKind for Erased<K> {
         self.0.concurrency_limit()
     }
 
-    fn check(&self, payload: &Value) -> Result<(), String> {
+    fn heavy(&self) -> bool {
+        self.0.heavy()
+    }
+
+    fn check(&self, payload: &Value, project: Option<&str>) -> Result<Vec<Reference>, String> {
         let typed = Self::parse(payload.clone())?;
-        self.0.validate(&typed)
+        self.0.validate(&typed, project)?;
+        Ok(self.0.references(&typed))
     }
 
     fn run(&self, payload: Value, ctx: &JobContext) -> Result<ErasedOutput, JobFailure> {
@@ -197,6 +245,11 @@ impl Registry {
         self.kinds
             .get(name)
             .and_then(|kind| kind.concurrency_limit())
+    }
+
+    /// Whether `name` is a [`JobKind::heavy`] kind (false for an unknown name).
+    pub fn is_heavy(&self, name: &str) -> bool {
+        self.kinds.get(name).is_some_and(|kind| kind.heavy())
     }
 
     pub(crate) fn get(&self, name: &str) -> Option<&Arc<dyn ErasedKind>> {

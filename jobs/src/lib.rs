@@ -22,7 +22,7 @@ pub mod testkit;
 
 pub use context::JobContext;
 pub use error::JobError;
-pub use kind::{CommitContext, JobFailure, JobKind, Registry};
+pub use kind::{CommitContext, JobFailure, JobKind, Reference, Registry};
 pub use kinds::{product_registry, product_registry_with, standard_registry};
 pub use pool::{PoolSnapshot, WorkerConfig, WorkerPool};
 pub use queue::{Queue, QueueConfig};

@@ -268,12 +268,10 @@ async fn run_job(
         db: queue.pool().clone(),
         runtime: tokio::runtime::Handle::current(),
     };
-    let ctx = Arc::new(JobContext::new(
-        job.id,
-        job.attempts,
-        state.clone(),
-        Some(io),
-    ));
+    let ctx = Arc::new(
+        JobContext::new(job.id, job.attempts, state.clone(), Some(io))
+            .in_project(job.project_id.clone()),
+    );
     let handler = {
         let kind = kind.clone();
         let ctx = ctx.clone();

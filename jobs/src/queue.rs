@@ -195,11 +195,17 @@ impl Queue {
                 message: "the payload must be a JSON object".into(),
             });
         }
-        kind.check(&job.payload)
+        let references = kind
+            .check(&job.payload, job.project_id.as_deref())
             .map_err(|message| JobError::InvalidPayload {
                 kind: job.kind.clone(),
                 message,
             })?;
+        if let Some(project) = job.project_id.as_deref() {
+            for reference in references {
+                crate::kinds::check_reference(&self.inner.pool, project, reference).await?;
+            }
+        }
         let max_attempts = job
             .max_attempts
             .unwrap_or(self.inner.config.default_max_attempts);

@@ -20,7 +20,7 @@ use capgrasp_store::{BlobStore, dashboards, projects, users};
 use common::*;
 
 /// Two held-out procedural objects, few grasps, one small view.
-fn tiny_dataset(data_dir: &Path) {
+fn tiny_dataset(data_dir: &Path, project: i64) {
     let mut r = Recipe {
         seed: 3,
         train: vec![],
@@ -31,7 +31,8 @@ fn tiny_dataset(data_dir: &Path) {
         ..Recipe::default()
     };
     r.camera.points = 256;
-    capgrasp_dataset::generate(&r, &data_dir.join("datasets/tiny"), &Silent).unwrap();
+    let dir = data_dir.join(format!("projects/{project}/datasets/tiny"));
+    capgrasp_dataset::generate(&r, &dir, &Silent).unwrap();
 }
 
 struct World {
@@ -43,7 +44,6 @@ struct World {
 
 async fn world() -> World {
     let (dir, url) = temp_db();
-    tiny_dataset(dir.path());
     let blobs = BlobStore::open(dir.path().join("blobs")).unwrap();
     let queue = Queue::connect(&url, product_registry_with(blobs, None), fast_config())
         .await
@@ -55,6 +55,8 @@ async fn world() -> World {
     let project = projects::create_project(db, "bench", "", user.id)
         .await
         .unwrap();
+    // The project's datasets live in its own folder of the data folder.
+    tiny_dataset(dir.path(), project.id);
     World {
         dir,
         queue,

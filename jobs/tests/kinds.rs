@@ -11,7 +11,7 @@ use capgrasp_jobs::{
     JobError, JobStatus, NewJob, Queue, WorkerConfig, WorkerPool, product_registry_with,
 };
 use capgrasp_store::objects::{BoundingBox, NewObject, insert_object};
-use capgrasp_store::{BlobStore, grasp_sets, projects, users};
+use capgrasp_store::{BlobStore, constraints, grasp_sets, objects, projects, users};
 use common::*;
 
 /// A closed, outward-oriented box mesh (metres) as OBJ text.
@@ -244,4 +244,186 @@ async fn evaluating_a_missing_grasp_set_fails_once_with_a_clear_error() {
     assert_eq!(done.attempts, 1, "a missing input is not retried");
     assert!(done.last_error.unwrap().contains("not found"));
     pool.shutdown(Duration::from_secs(2)).await;
+}
+
+/// A second project beside the world's, with its own box, constraint and grasp set.
+struct Other {
+    project_id: i64,
+    object_id: i64,
+    constraint_id: i64,
+    set_id: i64,
+}
+
+async fn other_project(w: &World) -> Other {
+    let db = w.queue.pool();
+    let owner = users::create_user(db, "bob", None, false).await.unwrap();
+    let project = projects::create_project(db, "other", "", owner.id)
+        .await
+        .unwrap();
+    let object = insert_object(
+        db,
+        &NewObject {
+            project_id: project.id,
+            name: "their box".into(),
+            format: "obj".into(),
+            sha256: objects::get_object(db, w.object_id).await.unwrap().sha256,
+            size_bytes: 1,
+            scale: 1.0,
+            point_count: 8,
+            triangle_count: 12,
+            bbox: BoundingBox {
+                min: [-0.02, -0.025, -0.04],
+                max: [0.02, 0.025, 0.04],
+            },
+            created_by: Some(owner.id),
+            cloud: vec![[0.0, 0.0, 0.0]],
+        },
+    )
+    .await
+    .unwrap();
+    let constraint = constraints::create(
+        db,
+        &constraints::NewConstraint {
+            project_id: project.id,
+            object_id: Some(object.id),
+            name: "down".into(),
+            axis: [0.0, 0.0, -1.0],
+            half_angle_deg: 30.0,
+            frame: constraints::Frame::Object,
+            created_by: Some(owner.id),
+        },
+    )
+    .await
+    .unwrap();
+    let pose = capgrasp_models::Grasp::from_wxyz([1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.15]).unwrap();
+    let set = grasp_sets::create_grasp_set(
+        db,
+        &grasp_sets::NewGraspSet {
+            project_id: project.id,
+            object_id: object.id,
+            constraint_id: Some(constraint.id),
+            name: "theirs".into(),
+            method: "antipodal".into(),
+            params: json!({}),
+            job_id: None,
+            partial: false,
+            created_by: Some(owner.id),
+        },
+        &[grasp_sets::NewGrasp::from_pose(&pose)],
+    )
+    .await
+    .unwrap();
+    Other {
+        project_id: project.id,
+        object_id: object.id,
+        constraint_id: constraint.id,
+        set_id: set.id,
+    }
+}
+
+/// (kind, payload, the field naming the other project's row)
+fn foreign_payloads(w: &World, o: &Other) -> Vec<(&'static str, serde_json::Value, &'static str)> {
+    let cone = json!({ "axis": [0.0, 0.0, -1.0], "half_angle_deg": 30.0 });
+    vec![
+        (
+            "sample",
+            json!({ "object_id": o.object_id, "constraint": cone, "method": "antipodal", "n": 4 }),
+            "object_id",
+        ),
+        (
+            "sample",
+            json!({ "object_id": w.object_id, "constraint_id": o.constraint_id, "method": "antipodal", "n": 4 }),
+            "constraint_id",
+        ),
+        (
+            "evaluate",
+            json!({ "grasp_set_id": o.set_id, "stage": "analytic" }),
+            "grasp_set_id",
+        ),
+    ]
+}
+
+#[tokio::test]
+async fn enqueue_refuses_ids_of_another_project_like_missing_ones() {
+    let w = world().await;
+    let o = other_project(&w).await;
+    for (kind, payload, field) in foreign_payloads(&w, &o) {
+        let mut missing = payload.clone();
+        missing[field] = json!(999_999);
+        let in_world = |p: serde_json::Value| {
+            NewJob::new(kind, p).project(w.project_id.to_string())
+        };
+        let foreign = w.queue.enqueue(in_world(payload.clone())).await.unwrap_err();
+        let absent = w.queue.enqueue(in_world(missing)).await.unwrap_err();
+        assert!(
+            matches!(foreign, JobError::InputNotFound { .. }),
+            "{kind} {payload}: {foreign}"
+        );
+        assert_eq!(
+            foreign.to_string().replace(&payload[field].to_string(), "N"),
+            absent.to_string().replace("999999", "N"),
+        );
+        // Where every id it names lives, the same payload is accepted.
+        if field != "constraint_id" {
+            w.queue
+                .enqueue(NewJob::new(kind, payload).project(o.project_id.to_string()))
+                .await
+                .unwrap();
+        }
+    }
+    let counts = w.queue.counts().await.unwrap();
+    assert_eq!(counts.iter().map(|(_, n)| n).sum::<u64>(), 2, "{counts:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn kinds_refuse_ids_of_another_project_even_when_the_enqueue_check_is_bypassed() {
+    let w = world().await;
+    let o = other_project(&w).await;
+    let db = w.queue.pool();
+    let theirs = || async {
+        serde_json::to_value(grasp_sets::grasps_of(db, o.set_id).await.unwrap()).unwrap()
+    };
+    let theirs_before = theirs().await;
+    let mut ids = Vec::new();
+    for (kind, payload, _) in foreign_payloads(&w, &o) {
+        // Written straight into the queue's table, as a job of the world's project.
+        let id = uuid::Uuid::now_v7();
+        let now = chrono::Utc::now().timestamp_millis();
+        sqlx::query(
+            "INSERT INTO jobs (id, kind, payload, run_after, project_id, created_at) \
+             VALUES (?1, ?2, ?3, ?4, ?5, ?4)",
+        )
+        .bind(id.to_string())
+        .bind(kind)
+        .bind(payload.to_string())
+        .bind(now)
+        .bind(w.project_id.to_string())
+        .execute(db)
+        .await
+        .unwrap();
+        ids.push((id, kind, payload));
+    }
+    let pool = WorkerPool::start(
+        w.queue.clone(),
+        WorkerConfig {
+            concurrency: 1,
+            ..WorkerConfig::default()
+        },
+    )
+    .unwrap();
+    for (id, kind, payload) in ids {
+        let done = wait_terminal(&w.queue, id, Duration::from_secs(30)).await;
+        assert_eq!(done.status, JobStatus::Failed, "{kind} {payload}: {done:#?}");
+        assert_eq!(done.attempts, 1);
+        let error = done.last_error.unwrap();
+        assert!(error.contains("not found"), "{error}");
+    }
+    pool.shutdown(Duration::from_secs(2)).await;
+    // Nothing of the other project changed, and no grasp set was made anywhere.
+    assert_eq!(theirs().await, theirs_before);
+    let sets: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM grasp_sets")
+        .fetch_one(db)
+        .await
+        .unwrap();
+    assert_eq!(sets, 1);
 }

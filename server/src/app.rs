@@ -44,6 +44,8 @@ pub struct Config {
     pub seed_demo: bool,
     /// How long shutdown waits for in-flight requests and running jobs.
     pub shutdown_grace: Duration,
+    /// Who may enqueue `generate-dataset`, `train` and `benchmark`.
+    pub heavy_jobs: routes::jobs::HeavyJobs,
 }
 
 impl Config {
@@ -61,6 +63,7 @@ impl Config {
             admin_token: None,
             seed_demo: true,
             shutdown_grace: Duration::from_secs(30),
+            heavy_jobs: routes::jobs::HeavyJobs::Admins,
         }
     }
 

@@ -225,6 +225,8 @@ impl From<capgrasp_jobs::JobError> for ApiError {
     fn from(e: capgrasp_jobs::JobError) -> Self {
         match e {
             capgrasp_jobs::JobError::NotFound(_) => Self::not_found("job"),
+            // Worded exactly like a missing row of that kind elsewhere in the API.
+            capgrasp_jobs::JobError::InputNotFound { what, .. } => Self::not_found(what),
             e if e.is_client_error() => Self::unprocessable(e.to_string()),
             e => Self::internal(e),
         }

@@ -18,8 +18,9 @@ use serde_json::{Value, json};
 
 const BIN: &str = env!("CARGO_BIN_EXE_capgrasp");
 
-/// Two held-out procedural objects, few grasps, one small view, as `<data>/datasets/<name>`.
-fn tiny_dataset(data_dir: &Path, name: &str) {
+/// Two held-out procedural objects, few grasps, one small view, as dataset `name` of
+/// `project` (`<data>/projects/<project>/datasets/<name>`).
+fn tiny_dataset(data_dir: &Path, project: i64, name: &str) {
     let mut r = Recipe {
         seed: 4,
         train: vec![],
@@ -30,7 +31,8 @@ fn tiny_dataset(data_dir: &Path, name: &str) {
         ..Recipe::default()
     };
     r.camera.points = 256;
-    capgrasp_dataset::generate(&r, &data_dir.join("datasets").join(name), &Silent).unwrap();
+    let dir = data_dir.join(format!("projects/{project}/datasets/{name}"));
+    capgrasp_dataset::generate(&r, &dir, &Silent).unwrap();
 }
 
 async fn wait_job(s: &TestServer, id: &str) -> Value {
@@ -76,8 +78,8 @@ fn csv_rows(text: &str) -> Vec<Vec<String>> {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_benchmark_job_lands_in_the_api_and_exports_as_csv() {
     let mut s = TestServer::start().await;
-    tiny_dataset(&s.dir, "tiny");
     let project = s.demo_project().await;
+    tiny_dataset(&s.dir, project, "tiny");
     let r = s
         .post(
             ADMIN_TOKEN,
@@ -495,7 +497,7 @@ async fn bad_benchmark_payloads_are_422_at_enqueue() {
     let mut s = TestServer::start().await;
     let demo = s.demo_project().await;
     // Enqueue validation only looks for the manifest; the job is never run here.
-    let data = s.dir.join("datasets/tiny");
+    let data = s.dir.join(format!("projects/{demo}/datasets/tiny"));
     std::fs::create_dir_all(&data).unwrap();
     std::fs::write(data.join("manifest.json"), "{}").unwrap();
     let cases = [

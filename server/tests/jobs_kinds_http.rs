@@ -87,7 +87,7 @@ async fn generate_a_dataset_then_train_on_it() {
     let s = TestServer::start().await;
     let project = s.demo_project().await;
 
-    // Data-making kinds need a project admin: an annotator is refused with 403.
+    // Data-making kinds need a server admin: an annotator is refused with 403.
     let annotator = s.user("anna", Some((project, "annotator"))).await;
     for kind in ["generate-dataset", "train", "benchmark"] {
         let r = s
@@ -125,7 +125,8 @@ async fn generate_a_dataset_then_train_on_it() {
     assert_eq!(job["result"]["dataset"], "tiny");
     assert_eq!(job["result"]["objects"], 2);
     assert_eq!(job["result"]["stats"]["train"]["grasps"], 96);
-    assert!(s.dir.join("datasets/tiny/manifest.json").is_file());
+    let own = s.dir.join(format!("projects/{project}"));
+    assert!(own.join("datasets/tiny/manifest.json").is_file());
 
     let detail = refused(
         &s,
@@ -149,7 +150,7 @@ async fn generate_a_dataset_then_train_on_it() {
     assert_eq!(result["epochs_done"], 1);
     assert!(result["final_train_loss"].as_f64().unwrap().is_finite());
     assert_eq!(result["summary"]["objects"], 2);
-    assert!(s.dir.join("weights/tiny/sampler.safetensors").is_file());
+    assert!(own.join("weights/tiny/sampler.safetensors").is_file());
 
     let listed = json_ok(
         s.get(ADMIN_TOKEN, "/jobs?kind=train&status=succeeded")

@@ -1,6 +1,6 @@
 //! `benchmark`: the paper's simulation benchmark (section VI-A) as a queued job. It
 //! calls the same runner as `capgrasp bench` (`capgrasp_methods::benchmark::run`) on
-//! the held-out objects of a dataset in the server's data folder, keeps its results in
+//! the held-out objects of a dataset of the job's project, keeps its results in
 //! `<data_dir>/benchmarks/<job id>/` (so a retry after a crash resumes where the last
 //! attempt stopped), and registers the run in the dashboards' tables in the job's
 //! completion transaction. A cancelled run registers nothing; its finished units stay
@@ -37,8 +37,8 @@ pub struct Benchmark {
 }
 
 impl Benchmark {
-    /// Datasets are read from `<data_dir>/datasets/`, results kept in
-    /// `<data_dir>/benchmarks/`.
+    /// Datasets are read from the job's project's `datasets` folder
+    /// ([`super::dataset::project_dir`]), results kept in `<data_dir>/benchmarks/`.
     pub fn new(data_dir: impl Into<PathBuf>, methods: Arc<Methods>) -> Self {
         Self {
             data_dir: data_dir.into(),
@@ -52,10 +52,11 @@ impl Benchmark {
         Self::new(root.parent().unwrap_or(root), methods)
     }
 
-    /// `<data_dir>/datasets/<name>` for a valid name (no path separators, no `..`).
-    pub fn dataset_dir(&self, name: &str) -> Result<PathBuf, String> {
+    /// The dataset `name` of a job in `project`, for a valid name (no path separators,
+    /// no `..`).
+    pub fn dataset_dir(&self, project: Option<&str>, name: &str) -> Result<PathBuf, String> {
         check_dataset_name(name)?;
-        Ok(datasets_dir(&self.data_dir).join(name))
+        Ok(datasets_dir(&self.data_dir, project)?.join(name))
     }
 
     /// `<data_dir>/benchmarks/<job id>`.
@@ -63,9 +64,12 @@ impl Benchmark {
         self.data_dir.join(BENCHMARKS_DIR).join(job.to_string())
     }
 
-    /// The datasets present (a folder with a `manifest.json`), sorted.
-    pub fn available_datasets(&self) -> Vec<String> {
-        let mut names: Vec<String> = std::fs::read_dir(datasets_dir(&self.data_dir))
+    /// The datasets of `project` (a folder with a `manifest.json`), sorted.
+    pub fn available_datasets(&self, project: Option<&str>) -> Vec<String> {
+        let Ok(dir) = datasets_dir(&self.data_dir, project) else {
+            return Vec::new();
+        };
+        let mut names: Vec<String> = std::fs::read_dir(dir)
             .into_iter()
             .flatten()
             .filter_map(|e| e.ok())
@@ -78,8 +82,8 @@ impl Benchmark {
     }
 }
 
-/// Dataset names are `[a-z0-9_-]{1,64}`, so a payload can never point outside the
-/// datasets folder.
+/// Dataset names are `[a-z0-9_-]{1,64}`, so a payload can never point outside its
+/// project's datasets folder.
 pub fn check_dataset_name(name: &str) -> Result<(), String> {
     check_name("dataset name", name)
 }
@@ -96,7 +100,7 @@ fn default_grasps_per_sector() -> usize {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BenchmarkPayload {
-    /// A dataset folder under `<data_dir>/datasets/`; its held-out objects are used.
+    /// A dataset of the job's project; its held-out objects are used.
     pub dataset: String,
     /// Only N held-out objects (default: all), chosen by `pick`.
     #[serde(default)]
@@ -191,10 +195,14 @@ impl JobKind for Benchmark {
         Some(1)
     }
 
-    fn validate(&self, p: &BenchmarkPayload) -> Result<(), String> {
-        let dir = self.dataset_dir(&p.dataset)?;
+    fn heavy(&self) -> bool {
+        true
+    }
+
+    fn validate(&self, p: &BenchmarkPayload, project: Option<&str>) -> Result<(), String> {
+        let dir = self.dataset_dir(project, &p.dataset)?;
         if !dir.join("manifest.json").is_file() {
-            let available = self.available_datasets();
+            let available = self.available_datasets(project);
             return Err(format!(
                 "unknown dataset {:?}; available: {}",
                 p.dataset,
@@ -224,7 +232,7 @@ impl JobKind for Benchmark {
     fn run(&self, p: BenchmarkPayload, ctx: &JobContext) -> Result<BenchmarkOutput, JobFailure> {
         ctx.checkpoint(0.0, "loading the held-out objects")?;
         let dataset = self
-            .dataset_dir(&p.dataset)
+            .dataset_dir(ctx.project_id(), &p.dataset)
             .map_err(JobFailure::permanent)?;
         let config = p.config(&self.methods);
         let objects = benchmark::load_held_out(&dataset, p.objects, p.pick, p.cloud)

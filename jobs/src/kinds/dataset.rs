@@ -1,9 +1,11 @@
 //! `generate-dataset`: a labelled grasp dataset made by `capgrasp_dataset::generate` (the
-//! function behind `capgrasp dataset generate`) in `<data_dir>/datasets/<name>`.
+//! function behind `capgrasp dataset generate`) in the job's project's folder,
+//! `<data_dir>/projects/<project>/datasets/<name>` (see [`project_dir`]).
 //!
 //! The recipe is given in full: the CLI's default recipe reads the shared mesh library,
-//! which a server does not have. Mesh sources name paths relative to the data folder, so
-//! a job can read only what the operator put there. The generator writes each object
+//! which a server does not have. Mesh sources name paths relative to the data folder,
+//! outside the folders the server keeps itself (uploads, projects' data), so a job can
+//! read only what the operator put there. The generator writes each object
 //! file atomically and resumes a folder made from the same recipe, so a cancelled job
 //! leaves a partial dataset that the next job with the same recipe completes.
 
@@ -17,6 +19,29 @@ use capgrasp_models::task::Task;
 
 use crate::context::JobContext;
 use crate::kind::{CommitContext, JobFailure, JobKind};
+
+/// Folders of the data folder that the server owns: mesh sources may not name them, so
+/// a recipe cannot read uploads or another project's datasets and weights.
+const SERVER_FOLDERS: [&str; 5] = ["blobs", "projects", "datasets", "weights", "benchmarks"];
+
+/// The folder that holds a project's datasets and weights: `<data_dir>/projects/<id>`
+/// for a job in project `<id>`, `<data_dir>` itself for a job outside projects (enqueued
+/// by operator tooling; the API places every job in a project). Names are therefore
+/// per project: two projects' datasets called `d` are two folders, and a job can
+/// neither read nor replace another project's.
+pub fn project_dir(data_dir: &Path, project: Option<&str>) -> Result<PathBuf, String> {
+    match project {
+        None => Ok(data_dir.to_path_buf()),
+        Some(p) => match p.parse::<i64>() {
+            Ok(id) if id > 0 && id.to_string() == p => {
+                Ok(data_dir.join("projects").join(id.to_string()))
+            }
+            _ => Err(format!(
+                "datasets and weights are kept per project, and {p:?} is not a project id"
+            )),
+        },
+    }
+}
 
 /// Longest dataset or weights name.
 pub const MAX_NAME_LEN: usize = 64;
@@ -43,17 +68,18 @@ pub struct GenerateDataset {
 }
 
 impl GenerateDataset {
-    /// Datasets go to `<data_dir>/datasets/<name>`; mesh sources are read relative to
-    /// `data_dir`.
+    /// Datasets go to `<project folder>/datasets/<name>` ([`project_dir`]); mesh sources
+    /// are read relative to `data_dir`.
     pub fn new(data_dir: &Path) -> Self {
         Self {
             data_dir: data_dir.to_path_buf(),
         }
     }
 
-    /// Where the dataset `name` lives.
-    pub fn dataset_dir(&self, name: &str) -> PathBuf {
-        datasets_dir(&self.data_dir).join(name)
+    /// Where the dataset `name` of a job in `project` lives.
+    pub fn dataset_dir(&self, project: Option<&str>, name: &str) -> Result<PathBuf, String> {
+        check_name("dataset name", name)?;
+        Ok(datasets_dir(&self.data_dir, project)?.join(name))
     }
 
     /// The recipe with its mesh paths resolved against the data folder.
@@ -70,9 +96,9 @@ impl GenerateDataset {
     }
 }
 
-/// `<data_dir>/datasets`.
-pub(crate) fn datasets_dir(data_dir: &Path) -> PathBuf {
-    data_dir.join("datasets")
+/// The datasets folder of a job in `project`.
+pub(crate) fn datasets_dir(data_dir: &Path, project: Option<&str>) -> Result<PathBuf, String> {
+    Ok(project_dir(data_dir, project)?.join("datasets"))
 }
 
 fn yes() -> bool {
@@ -82,14 +108,14 @@ fn yes() -> bool {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GenerateDatasetPayload {
-    /// Folder name under `<data_dir>/datasets`.
+    /// Folder name under the project's `datasets` folder.
     pub name: String,
     /// A `capgrasp_dataset::Recipe` (missing fields take its defaults), with at least one
     /// object source: `{"type": "procedural", "count": N}`, or `directory` / `file`
     /// sources whose `path` is relative to the data folder.
     pub recipe: Recipe,
     /// Keep the objects an earlier run with the same recipe made (default). `false`
-    /// deletes the folder first.
+    /// deletes the project's folder of that name first.
     #[serde(default = "yes")]
     pub resume: bool,
 }
@@ -103,14 +129,20 @@ pub struct Generated {
 fn check_source_path(path: &Path) -> Result<(), String> {
     let plain = !path.as_os_str().is_empty()
         && path.components().all(|c| matches!(c, Component::Normal(_)));
-    if plain {
-        Ok(())
-    } else {
-        Err(format!(
+    if !plain {
+        return Err(format!(
             "object path {:?} must be relative to the server's data folder, without '..'",
             path.display().to_string()
-        ))
+        ));
     }
+    let first = path.components().next().map(|c| c.as_os_str());
+    if let Some(folder) = SERVER_FOLDERS.iter().find(|f| first == Some(f.as_ref())) {
+        return Err(format!(
+            "object path {:?} is in the server's own {folder:?} folder; put meshes elsewhere in the data folder",
+            path.display().to_string()
+        ));
+    }
+    Ok(())
 }
 
 fn dataset_failure(e: DatasetError) -> JobFailure {
@@ -137,8 +169,12 @@ impl JobKind for GenerateDataset {
         Some(1)
     }
 
-    fn validate(&self, p: &GenerateDatasetPayload) -> Result<(), String> {
-        check_name("dataset name", &p.name)?;
+    fn heavy(&self) -> bool {
+        true
+    }
+
+    fn validate(&self, p: &GenerateDatasetPayload, project: Option<&str>) -> Result<(), String> {
+        self.dataset_dir(project, &p.name)?;
         for source in p.recipe.train.iter().chain(&p.recipe.held_out) {
             match source {
                 ObjectSource::Directory { path, .. } | ObjectSource::File { path, .. } => {
@@ -171,7 +207,9 @@ impl JobKind for GenerateDataset {
     }
 
     fn run(&self, p: GenerateDatasetPayload, ctx: &JobContext) -> Result<Generated, JobFailure> {
-        let out = self.dataset_dir(&p.name);
+        let out = self
+            .dataset_dir(ctx.project_id(), &p.name)
+            .map_err(JobFailure::permanent)?;
         if !p.resume && out.exists() {
             ctx.checkpoint(0.0, "removing the earlier dataset")?;
             std::fs::remove_dir_all(&out).map_err(|e| {

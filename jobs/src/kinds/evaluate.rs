@@ -6,11 +6,11 @@ use serde_json::{Value, json};
 
 use capgrasp_models::Grasp;
 use capgrasp_sim::{EvalConfig, ObjectMesh, Outcome, Stage};
-use capgrasp_store::{BlobStore, grasp_sets, objects};
+use capgrasp_store::{BlobStore, grasp_sets};
 
-use super::inputs::read_object;
+use super::inputs::{grasp_set_in, object_in, read_object};
 use crate::context::JobContext;
-use crate::kind::{CommitContext, JobFailure, JobKind};
+use crate::kind::{CommitContext, JobFailure, JobKind, Reference};
 
 pub struct Evaluate {
     blobs: BlobStore,
@@ -49,7 +49,7 @@ impl JobKind for Evaluate {
         "evaluate"
     }
 
-    fn validate(&self, payload: &EvaluatePayload) -> Result<(), String> {
+    fn validate(&self, payload: &EvaluatePayload, _project: Option<&str>) -> Result<(), String> {
         if payload.grasp_set_id <= 0 {
             return Err(format!(
                 "grasp_set_id must be a grasp set id, got {}",
@@ -59,14 +59,20 @@ impl JobKind for Evaluate {
         Ok(())
     }
 
+    fn references(&self, payload: &EvaluatePayload) -> Vec<Reference> {
+        vec![Reference::GraspSet(payload.grasp_set_id)]
+    }
+
     fn run(&self, payload: EvaluatePayload, ctx: &JobContext) -> Result<Evaluated, JobFailure> {
         use capgrasp_models::task::Task;
         ctx.checkpoint(0.0, "loading the grasp set and its object")?;
         let id = payload.grasp_set_id;
+        let project = ctx.project_id().map(str::to_owned);
         let (grasps, object) = ctx.read(|db| async move {
-            let set = grasp_sets::get_grasp_set(&db, id).await?;
+            let project = project.as_deref();
+            let set = grasp_set_in(&db, project, id).await?;
             let grasps = grasp_sets::grasps_of(&db, id).await?;
-            let object = objects::get_object(&db, set.object_id).await?;
+            let object = object_in(&db, project, set.object_id).await?;
             Ok::<_, capgrasp_store::StoreError>((grasps, object))
         })?;
         let scan = read_object(&self.blobs, &object)?;

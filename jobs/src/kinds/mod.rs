@@ -10,6 +10,8 @@ mod sample;
 mod testing;
 mod train;
 
+pub(crate) use inputs::check_reference;
+
 pub use benchmark::{Benchmark, BenchmarkPayload};
 pub use dataset::{GenerateDataset, GenerateDatasetPayload};
 pub use evaluate::{Evaluate, EvaluatePayload};

@@ -29,11 +29,11 @@ use capgrasp_models::task::Task;
 use capgrasp_models::{ApproachSpace, Cone, Grasp, ModelError, weights};
 use capgrasp_store::constraints::{self, Frame};
 use capgrasp_store::grasp_sets::{self, NewGrasp, NewGraspSet, ensure_method, insert_grasp_set};
-use capgrasp_store::{BlobStore, objects};
+use capgrasp_store::BlobStore;
 
-use super::inputs::read_object;
+use super::inputs::{constraint_in, grasp_set_in, object_in, read_object};
 use crate::context::JobContext;
-use crate::kind::{CommitContext, JobFailure, JobKind};
+use crate::kind::{CommitContext, JobFailure, JobKind, Reference};
 
 /// The method name refined sets are stored under.
 pub const REFINE_METHOD: &str = "refine";
@@ -217,7 +217,7 @@ impl JobKind for Refine {
         "refine"
     }
 
-    fn validate(&self, p: &RefinePayload) -> Result<(), String> {
+    fn validate(&self, p: &RefinePayload, _project: Option<&str>) -> Result<(), String> {
         if p.grasp_set_id <= 0 {
             return Err(format!(
                 "grasp_set_id must be a grasp set id, got {}",
@@ -233,16 +233,22 @@ impl JobKind for Refine {
         self.discriminator().map(|_| ())
     }
 
+    fn references(&self, p: &RefinePayload) -> Vec<Reference> {
+        vec![Reference::GraspSet(p.grasp_set_id)]
+    }
+
     fn run(&self, p: RefinePayload, ctx: &JobContext) -> Result<Refined, JobFailure> {
         let start = Instant::now();
         ctx.checkpoint(0.0, "loading the grasp set and its object")?;
         let id = p.grasp_set_id;
+        let project = ctx.project_id().map(str::to_owned);
         let (set, records, object, stored) = ctx.read(|db| async move {
-            let set = grasp_sets::get_grasp_set(&db, id).await?;
+            let project = project.as_deref();
+            let set = grasp_set_in(&db, project, id).await?;
             let records = grasp_sets::grasps_of(&db, id).await?;
-            let object = objects::get_object(&db, set.object_id).await?;
+            let object = object_in(&db, project, set.object_id).await?;
             let stored = match set.constraint_id {
-                Some(c) => Some(constraints::get(&db, c).await?),
+                Some(c) => Some(constraint_in(&db, project, c).await?),
                 None => None,
             };
             Ok::<_, capgrasp_store::StoreError>((set, records, object, stored))

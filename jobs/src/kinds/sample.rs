@@ -16,13 +16,13 @@ use capgrasp_methods::method::{
 use capgrasp_methods::registry::Registry as Methods;
 use capgrasp_models::Cone;
 use capgrasp_models::task::Task;
-use capgrasp_store::constraints::{self, Frame};
+use capgrasp_store::BlobStore;
+use capgrasp_store::constraints::Frame;
 use capgrasp_store::grasp_sets::{NewGrasp, NewGraspSet, insert_grasp_set};
-use capgrasp_store::{BlobStore, objects};
 
-use super::inputs::read_object;
+use super::inputs::{constraint_in, object_in, read_object};
 use crate::context::JobContext;
-use crate::kind::{CommitContext, JobFailure, JobKind};
+use crate::kind::{CommitContext, JobFailure, JobKind, Reference};
 
 pub struct Sample {
     blobs: BlobStore,
@@ -88,7 +88,7 @@ impl JobKind for Sample {
         "sample"
     }
 
-    fn validate(&self, p: &SamplePayload) -> Result<(), String> {
+    fn validate(&self, p: &SamplePayload, _project: Option<&str>) -> Result<(), String> {
         self.methods.get(&p.method).map_err(|e| e.to_string())?;
         if !(1..=MAX_GRASPS).contains(&p.n) {
             return Err(format!("n must be between 1 and {MAX_GRASPS}, got {}", p.n));
@@ -113,14 +113,22 @@ impl JobKind for Sample {
         }
     }
 
+    fn references(&self, p: &SamplePayload) -> Vec<Reference> {
+        let mut refs = vec![Reference::Object(p.object_id)];
+        refs.extend(p.constraint_id.map(Reference::Constraint));
+        refs
+    }
+
     fn run(&self, p: SamplePayload, ctx: &JobContext) -> Result<Sampled, JobFailure> {
         ctx.checkpoint(0.0, "loading the object")?;
         let method = self.methods.get(&p.method).map_err(method_failure)?;
         let (object_id, constraint_id) = (p.object_id, p.constraint_id);
+        let project = ctx.project_id().map(str::to_owned);
         let (object, stored) = ctx.read(|db| async move {
-            let object = objects::get_object(&db, object_id).await?;
+            let project = project.as_deref();
+            let object = object_in(&db, project, object_id).await?;
             let stored = match constraint_id {
-                Some(id) => Some(constraints::get(&db, id).await?),
+                Some(id) => Some(constraint_in(&db, project, id).await?),
                 None => None,
             };
             Ok::<_, capgrasp_store::StoreError>((object, stored))

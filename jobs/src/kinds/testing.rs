@@ -74,7 +74,7 @@ impl JobKind for Sleep {
         "sleep"
     }
 
-    fn validate(&self, payload: &SleepPayload) -> Result<(), String> {
+    fn validate(&self, payload: &SleepPayload, _project: Option<&str>) -> Result<(), String> {
         if payload.ms > MAX_SLEEP_MS {
             return Err(format!(
                 "ms must be at most {MAX_SLEEP_MS}, got {}",

@@ -4,7 +4,9 @@
 //! `capgrasp_models::train::train_sampler` / `train_discriminator`, the latter with
 //! simulator-labelled perturbed hard negatives).
 //!
-//! Checkpoints go to `<data_dir>/weights/<out>` after every epoch; a cancelled job stops
+//! Datasets are read from, and checkpoints written to, the job's project's folder
+//! (`<data_dir>/projects/<project>/{datasets,weights}`, see
+//! [`super::dataset::project_dir`]). Checkpoints go to `weights/<out>` after every epoch; a cancelled job stops
 //! at its next step and leaves the last epoch's checkpoint, which the next job with the
 //! same configuration (and `restart: false`) continues.
 
@@ -18,7 +20,7 @@ use capgrasp_dataset::training::{Network as TrainedNetwork, TrainError, train_ne
 use capgrasp_models::ModelError;
 use capgrasp_models::train::{DiscriminatorTrainConfig, SamplerTrainConfig, TrainReport};
 
-use super::dataset::{check_name, datasets_dir};
+use super::dataset::{check_name, datasets_dir, project_dir};
 use crate::context::JobContext;
 use crate::kind::{CommitContext, JobFailure, JobKind};
 
@@ -60,9 +62,9 @@ impl Network {
 #[serde(deny_unknown_fields)]
 pub struct TrainPayload {
     pub network: Network,
-    /// A dataset name under `<data_dir>/datasets`; its `train` split is used.
+    /// A dataset name of the job's project; its `train` split is used.
     pub dataset: String,
-    /// Checkpoint folder name under `<data_dir>/weights`.
+    /// Checkpoint folder name under the project's `weights` folder.
     pub out: String,
     /// `SamplerTrainConfig` / `DiscriminatorTrainConfig` JSON; missing fields take the
     /// small defaults.
@@ -183,23 +185,25 @@ pub struct Train {
 }
 
 impl Train {
-    /// Datasets are read from `<data_dir>/datasets`, checkpoints written to
-    /// `<data_dir>/weights`.
+    /// Datasets are read from `<project folder>/datasets`, checkpoints written to
+    /// `<project folder>/weights`.
     pub fn new(data_dir: &Path) -> Self {
         Self {
             data_dir: data_dir.to_path_buf(),
         }
     }
 
-    /// Where the checkpoints named `out` live.
-    pub fn weights_dir(&self, out: &str) -> PathBuf {
-        weights_dir(&self.data_dir).join(out)
+    /// Where the checkpoints named `out` of a job in `project` live.
+    pub fn weights_dir(&self, project: Option<&str>, out: &str) -> Result<PathBuf, String> {
+        check_name("weights name (out)", out)?;
+        Ok(project_dir(&self.data_dir, project)?.join("weights").join(out))
     }
-}
 
-/// `<data_dir>/weights`.
-pub(crate) fn weights_dir(data_dir: &Path) -> PathBuf {
-    data_dir.join("weights")
+    /// Where the dataset `name` of a job in `project` lives.
+    fn dataset_dir(&self, project: Option<&str>, name: &str) -> Result<PathBuf, String> {
+        check_name("dataset name", name)?;
+        Ok(datasets_dir(&self.data_dir, project)?.join(name))
+    }
 }
 
 pub struct Trained {
@@ -262,14 +266,17 @@ impl JobKind for Train {
         Some(1)
     }
 
-    fn validate(&self, p: &TrainPayload) -> Result<(), String> {
-        check_name("dataset name", &p.dataset)?;
-        check_name("weights name (out)", &p.out)?;
+    fn heavy(&self) -> bool {
+        true
+    }
+
+    fn validate(&self, p: &TrainPayload, project: Option<&str>) -> Result<(), String> {
+        let data = self.dataset_dir(project, &p.dataset)?;
+        self.weights_dir(project, &p.out)?;
         Config::parse(p.network, p.config.as_ref())?;
-        let data = datasets_dir(&self.data_dir).join(&p.dataset);
         if !data.join("manifest.json").is_file() {
             return Err(format!(
-                "no dataset {:?} on this server: make it first with a generate-dataset job",
+                "no dataset {:?} in this project: make it first with a generate-dataset job",
                 p.dataset
             ));
         }
@@ -279,8 +286,12 @@ impl JobKind for Train {
     fn run(&self, p: TrainPayload, ctx: &JobContext) -> Result<Trained, JobFailure> {
         // Checked at enqueue; checked again in case the config types changed since.
         Config::parse(p.network, p.config.as_ref()).map_err(JobFailure::permanent)?;
-        let data = datasets_dir(&self.data_dir).join(&p.dataset);
-        let out = self.weights_dir(&p.out);
+        let data = self
+            .dataset_dir(ctx.project_id(), &p.dataset)
+            .map_err(JobFailure::permanent)?;
+        let out = self
+            .weights_dir(ctx.project_id(), &p.out)
+            .map_err(JobFailure::permanent)?;
         let trained = train_network(
             p.network.into(),
             &data,

@@ -32,6 +32,9 @@ pub struct Args {
     /// Mark cookies Secure even on a loopback address (on by default elsewhere).
     #[arg(long)]
     pub secure_cookies: bool,
+    /// Who may run the heavy job kinds (generate-dataset, train, benchmark).
+    #[arg(long, value_enum, default_value = "admins", env = "CAPGRASP_HEAVY_JOBS")]
+    pub heavy_jobs: crate::routes::jobs::HeavyJobs,
 }
 
 pub fn run(args: Args) -> Result<Report, CliError> {
@@ -55,6 +58,7 @@ pub fn run(args: Args) -> Result<Report, CliError> {
     config.frontend_dir = Some(args.frontend);
     config.secure_cookies = args.secure_cookies || !args.bind.ip().is_loopback();
     config.seed_demo = !args.no_demo;
+    config.heavy_jobs = args.heavy_jobs;
     config.admin_password = std::env::var("CAPGRASP_ADMIN_PASSWORD")
         .ok()
         .filter(|s| !s.is_empty());

@@ -34,7 +34,8 @@ const TERMINAL_EVENTS: [&str; 4] = ["succeeded", "failed", "cancelled", "dead"];
 const BACKLOG_BATCH: u32 = 1000;
 
 /// The project a job acts in when the request names none: that of the object or grasp
-/// set its payload names, or the caller's first writable project.
+/// set its payload names, or the caller's first writable project. Every other id the
+/// payload names is then checked by the queue to lie in that project.
 async fn project_of_payload(
     state: &AppState,
     who: &Principal,
@@ -56,24 +57,69 @@ async fn project_of_payload(
     super::default_project(state, who, Role::Annotator).await
 }
 
-/// Kinds that spend the server's CPU for long or write to its data folder (datasets,
-/// weights, benchmark results shared by every project) need a project admin; the
-/// others an annotator.
-fn role_to_enqueue(kind: &str) -> Role {
-    match kind {
-        "train" | "generate-dataset" | "benchmark" => Role::Admin,
-        _ => Role::Annotator,
+/// Who may enqueue the heavy job kinds (`generate-dataset`, `train`, `benchmark`: every
+/// core for minutes to hours, and files in the data folder): `capgrasp serve
+/// --heavy-jobs`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum HeavyJobs {
+    /// Server admins only (the default).
+    #[default]
+    Admins,
+    /// Also the admins of the job's project (any user who creates a project is its
+    /// admin, so this opens the kinds to every account on the server).
+    ProjectAdmins,
+}
+
+/// The role a caller needs in the job's project to enqueue `kind`: an annotator for
+/// the light kinds, a project admin for the heavy ones (and then [`HeavyJobs`] decides
+/// whether that is enough).
+fn role_to_enqueue(heavy: bool) -> Role {
+    if heavy { Role::Admin } else { Role::Annotator }
+}
+
+/// Bounds of a job's `priority` (higher runs first). Anyone may lower their job down to
+/// `MIN_PRIORITY`; raising it above others' is capped by role, so an annotator cannot
+/// jump the queue of the whole server.
+pub const MIN_PRIORITY: i64 = -1000;
+
+/// The highest `priority` a caller with `role` in the job's project may set.
+pub fn max_priority(role: Role, server_admin: bool) -> i64 {
+    if server_admin {
+        return 1000;
+    }
+    match role {
+        Role::Viewer | Role::Annotator => 0,
+        Role::Reviewer => 10,
+        Role::Admin => 100,
     }
 }
 
+fn check_priority(priority: i64, role: Role, server_admin: bool) -> ApiResult<()> {
+    let max = max_priority(role, server_admin);
+    if (MIN_PRIORITY..=max).contains(&priority) {
+        return Ok(());
+    }
+    let who = if server_admin {
+        "a server admin".to_string()
+    } else {
+        format!("the {role} role")
+    };
+    Err(ApiError::unprocessable(format!(
+        "priority must be between {MIN_PRIORITY} and {max} for {who}, got {priority}"
+    )))
+}
+
 /// Enqueue a job: `{"kind": "sample", "object_id": 1, "constraint": {...}, "method":
-/// "capgrasp-cr", "n": 200}`; every field but `kind` is the kind's payload, validated
-/// before anything is stored (422 when it does not fit).
+/// "capgrasp-cr", "n": 200}`; every field but `kind`, `project_id` and `priority` is the
+/// kind's payload, validated before anything is stored (422 when it does not fit). Every
+/// object, grasp set and constraint the payload names must be in the job's project (404
+/// otherwise, the same answer as for an id that does not exist).
 #[utoipa::path(post, path = "/api/v1/jobs", tag = "jobs",
     request_body(content = Object, description = "`kind` plus the kind's payload fields"),
     responses((status = 202, description = "the queued job"),
-        (status = 403, body = crate::error::Problem, description = "`train`, `generate-dataset` and `benchmark` need a project admin"),
-        (status = 422, body = crate::error::Problem)))]
+        (status = 403, body = crate::error::Problem, description = "`train`, `generate-dataset` and `benchmark` need a server admin (or, with `--heavy-jobs project-admins`, a project admin)"),
+        (status = 404, body = crate::error::Problem, description = "the project, or an id the payload names, is not visible in the job's project"),
+        (status = 422, body = crate::error::Problem, description = "a bad payload, or a `priority` above the caller's cap")))]
 pub async fn enqueue(
     State(state): State<AppState>,
     Auth(who): Auth,
@@ -107,8 +153,16 @@ pub async fn enqueue(
         Some(p) => p,
         None => project_of_payload(&state, &who, &payload).await?,
     };
-    who.require(&state, project_id, role_to_enqueue(&kind), "project")
+    let heavy = state.queue.registry().is_heavy(&kind);
+    let role = who
+        .require(&state, project_id, role_to_enqueue(heavy), "project")
         .await?;
+    if heavy && !who.user.is_admin && state.config.heavy_jobs == HeavyJobs::Admins {
+        return Err(ApiError::forbidden(format!(
+            "`{kind}` jobs are run by server admins on this server (capgrasp serve --heavy-jobs)"
+        )));
+    }
+    check_priority(priority, role, who.user.is_admin)?;
     let job = NewJob::new(kind, payload)
         .priority(priority)
         .created_by(who.user.id.to_string())

@@ -43,15 +43,30 @@ impl TestServer {
         s
     }
 
+    /// A server whose test configuration `adjust` changes first.
+    pub async fn start_with(adjust: impl FnOnce(&mut Config)) -> Self {
+        let tmp = tempfile::tempdir().unwrap();
+        let mut c = config(tmp.path());
+        adjust(&mut c);
+        let mut s = Self::start_config(c).await;
+        s._tmp = Some(tmp);
+        s
+    }
+
     /// A server over an existing data folder (for restarts).
     pub async fn start_in(dir: &Path) -> Self {
-        let server = app::start(config(dir)).await.expect("server starts");
+        Self::start_config(config(dir)).await
+    }
+
+    async fn start_config(config: Config) -> Self {
+        let dir = config.data_dir.clone();
+        let server = app::start(config).await.expect("server starts");
         let base = format!("http://{}", server.addr);
         Self {
             server: Some(server),
             base,
             client: Client::new(),
-            dir: dir.to_path_buf(),
+            dir,
             _tmp: None,
         }
     }
