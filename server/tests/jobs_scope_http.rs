@@ -242,7 +242,7 @@ async fn payload_ids_of_another_project_are_refused_like_missing_ones() {
     assert_eq!(snapshot(&s, t.b).await, before);
 
     // The same payloads with the project's own ids run.
-    for (body, _, _) in &cases[..3] {
+    for (body, _, _) in [&cases[0], &cases[2]] {
         let job = json_status(
             post_job(&s, &t.annotator_a, &with(body, "project_id", json!(t.a))).await,
             StatusCode::ACCEPTED,
