@@ -42,7 +42,11 @@ impl JobKind for RecordEffect {
         "record-effect"
     }
 
-    fn validate(&self, payload: &RecordEffectPayload, _project: Option<&str>) -> Result<(), String> {
+    fn validate(
+        &self,
+        payload: &RecordEffectPayload,
+        _project: Option<&str>,
+    ) -> Result<(), String> {
         if payload.ms > 600_000 {
             Err("ms must be at most 600000".into())
         } else {

@@ -350,17 +350,22 @@ async fn enqueue_refuses_ids_of_another_project_like_missing_ones() {
     for (kind, payload, field) in foreign_payloads(&w, &o) {
         let mut missing = payload.clone();
         missing[field] = json!(999_999);
-        let in_world = |p: serde_json::Value| {
-            NewJob::new(kind, p).project(w.project_id.to_string())
-        };
-        let foreign = w.queue.enqueue(in_world(payload.clone())).await.unwrap_err();
+        let in_world =
+            |p: serde_json::Value| NewJob::new(kind, p).project(w.project_id.to_string());
+        let foreign = w
+            .queue
+            .enqueue(in_world(payload.clone()))
+            .await
+            .unwrap_err();
         let absent = w.queue.enqueue(in_world(missing)).await.unwrap_err();
         assert!(
             matches!(foreign, JobError::InputNotFound { .. }),
             "{kind} {payload}: {foreign}"
         );
         assert_eq!(
-            foreign.to_string().replace(&payload[field].to_string(), "N"),
+            foreign
+                .to_string()
+                .replace(&payload[field].to_string(), "N"),
             absent.to_string().replace("999999", "N"),
         );
         // Where every id it names lives, the same payload is accepted.
@@ -413,7 +418,11 @@ async fn kinds_refuse_ids_of_another_project_even_when_the_enqueue_check_is_bypa
     .unwrap();
     for (id, kind, payload) in ids {
         let done = wait_terminal(&w.queue, id, Duration::from_secs(30)).await;
-        assert_eq!(done.status, JobStatus::Failed, "{kind} {payload}: {done:#?}");
+        assert_eq!(
+            done.status,
+            JobStatus::Failed,
+            "{kind} {payload}: {done:#?}"
+        );
         assert_eq!(done.attempts, 1);
         let error = done.last_error.unwrap();
         assert!(error.contains("not found"), "{error}");

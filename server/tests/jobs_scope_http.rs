@@ -33,7 +33,13 @@ struct Two {
 
 async fn mesh_object(s: &TestServer, project: i64) -> i64 {
     let r = s
-        .upload(ADMIN_TOKEN, "mesh.obj", blob_obj(), Some(project), Some(0.015))
+        .upload(
+            ADMIN_TOKEN,
+            "mesh.obj",
+            blob_obj(),
+            Some(project),
+            Some(0.015),
+        )
         .await;
     json_status(r, StatusCode::CREATED).await["id"]
         .as_i64()
@@ -210,7 +216,10 @@ async fn payload_ids_of_another_project_are_refused_like_missing_ones() {
                 StatusCode::NOT_FOUND,
             )
             .await;
-            assert_eq!(refused, missing, "{body}: another project's id is an oracle");
+            assert_eq!(
+                refused, missing,
+                "{body}: another project's id is an oracle"
+            );
         }
     }
     // Even an admin of the other project cannot carry its rows into this one.
@@ -358,7 +367,10 @@ async fn with_project_admins_allowed_a_project_cannot_touch_anothers_datasets() 
         .await;
         let detail = p["detail"].as_str().unwrap();
         assert!(detail.contains("dataset"), "{detail}");
-        assert!(!detail.contains(", d") && !detail.contains(": d"), "{detail}");
+        assert!(
+            !detail.contains(", d") && !detail.contains(": d"),
+            "{detail}"
+        );
     }
     // Nor run anything in A.
     problem(
@@ -385,7 +397,10 @@ async fn with_project_admins_allowed_a_project_cannot_touch_anothers_datasets() 
             StatusCode::UNPROCESSABLE_ENTITY,
         )
         .await;
-        assert!(p["detail"].as_str().unwrap().contains("server's own"), "{p}");
+        assert!(
+            p["detail"].as_str().unwrap().contains("server's own"),
+            "{p}"
+        );
     }
 
     // B's own `d`, made with another recipe and `resume: false` (which deletes the
@@ -397,9 +412,15 @@ async fn with_project_admins_allowed_a_project_cannot_touch_anothers_datasets() 
                "recipe": tiny_recipe(2), "resume": false}),
     )
     .await;
-    assert_eq!(std::fs::read(a_dir.join("manifest.json")).unwrap(), a_manifest);
+    assert_eq!(
+        std::fs::read(a_dir.join("manifest.json")).unwrap(),
+        a_manifest
+    );
     let b_dir = s.dir.join(format!("projects/{}/datasets/d", t.b));
-    assert_ne!(std::fs::read(b_dir.join("manifest.json")).unwrap(), a_manifest);
+    assert_ne!(
+        std::fs::read(b_dir.join("manifest.json")).unwrap(),
+        a_manifest
+    );
 
     // B trains on its own dataset; the weights are B's.
     let sampler = json!({
@@ -440,7 +461,8 @@ async fn with_project_admins_allowed_a_project_cannot_touch_anothers_datasets() 
 async fn priority_is_capped_by_role() {
     let s = TestServer::start().await;
     let t = two_projects(&s).await;
-    let noop = |p: i64, priority: Value| json!({"kind": "noop", "project_id": p, "priority": priority});
+    let noop =
+        |p: i64, priority: Value| json!({"kind": "noop", "project_id": p, "priority": priority});
     for (token, project, max) in [
         (&t.annotator_a, t.a, 0),
         (&t.reviewer_a, t.a, 10),

@@ -31,8 +31,17 @@ fn scoped<T>(
 }
 
 /// Object `id` of `project`.
-pub(crate) async fn object_in(db: &Db, project: Option<&str>, id: i64) -> Result<Object, StoreError> {
-    scoped(objects::get_object(db, id).await, |o| o.project_id, project, "object")
+pub(crate) async fn object_in(
+    db: &Db,
+    project: Option<&str>,
+    id: i64,
+) -> Result<Object, StoreError> {
+    scoped(
+        objects::get_object(db, id).await,
+        |o| o.project_id,
+        project,
+        "object",
+    )
 }
 
 /// Grasp set `id` of `project`.
@@ -41,7 +50,12 @@ pub(crate) async fn grasp_set_in(
     project: Option<&str>,
     id: i64,
 ) -> Result<GraspSet, StoreError> {
-    scoped(grasp_sets::get_grasp_set(db, id).await, |s| s.project_id, project, "grasp set")
+    scoped(
+        grasp_sets::get_grasp_set(db, id).await,
+        |s| s.project_id,
+        project,
+        "grasp set",
+    )
 }
 
 /// Constraint `id` of `project`.
@@ -50,7 +64,12 @@ pub(crate) async fn constraint_in(
     project: Option<&str>,
     id: i64,
 ) -> Result<Constraint, StoreError> {
-    scoped(constraints::get(db, id).await, |c| c.project_id, project, "constraint")
+    scoped(
+        constraints::get(db, id).await,
+        |c| c.project_id,
+        project,
+        "constraint",
+    )
 }
 
 /// The enqueue check: the row `reference` names exists in `project`.

@@ -27,9 +27,9 @@ use capgrasp_models::refine::{
 };
 use capgrasp_models::task::Task;
 use capgrasp_models::{ApproachSpace, Cone, Grasp, ModelError, weights};
+use capgrasp_store::BlobStore;
 use capgrasp_store::constraints::{self, Frame};
 use capgrasp_store::grasp_sets::{self, NewGrasp, NewGraspSet, ensure_method, insert_grasp_set};
-use capgrasp_store::BlobStore;
 
 use super::inputs::{constraint_in, grasp_set_in, object_in, read_object};
 use crate::context::JobContext;

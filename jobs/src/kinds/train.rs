@@ -196,7 +196,9 @@ impl Train {
     /// Where the checkpoints named `out` of a job in `project` live.
     pub fn weights_dir(&self, project: Option<&str>, out: &str) -> Result<PathBuf, String> {
         check_name("weights name (out)", out)?;
-        Ok(project_dir(&self.data_dir, project)?.join("weights").join(out))
+        Ok(project_dir(&self.data_dir, project)?
+            .join("weights")
+            .join(out))
     }
 
     /// Where the dataset `name` of a job in `project` lives.

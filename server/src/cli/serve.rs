@@ -33,7 +33,12 @@ pub struct Args {
     #[arg(long)]
     pub secure_cookies: bool,
     /// Who may run the heavy job kinds (generate-dataset, train, benchmark).
-    #[arg(long, value_enum, default_value = "admins", env = "CAPGRASP_HEAVY_JOBS")]
+    #[arg(
+        long,
+        value_enum,
+        default_value = "admins",
+        env = "CAPGRASP_HEAVY_JOBS"
+    )]
     pub heavy_jobs: crate::routes::jobs::HeavyJobs,
 }
 
