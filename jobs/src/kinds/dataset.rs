@@ -262,3 +262,34 @@ impl JobKind for GenerateDataset {
         Ok(result)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn project_folders_are_one_per_project_id() {
+        let data = Path::new("/srv/data");
+        assert_eq!(project_dir(data, None).unwrap(), data);
+        assert_eq!(
+            project_dir(data, Some("7")).unwrap(),
+            data.join("projects").join("7")
+        );
+        for bad in ["", "0", "-1", "07", "+7", "../7", "7/..", "p-even"] {
+            assert!(project_dir(data, Some(bad)).is_err(), "{bad:?} accepted");
+        }
+    }
+
+    #[test]
+    fn mesh_sources_stay_out_of_the_servers_own_folders() {
+        for own in SERVER_FOLDERS {
+            assert!(check_source_path(Path::new(own)).is_err(), "{own}");
+            assert!(check_source_path(&Path::new(own).join("x.obj")).is_err());
+        }
+        for bad in ["/abs/mesh.obj", "../up.obj", "a/../../b", ""] {
+            assert!(check_source_path(Path::new(bad)).is_err(), "{bad:?}");
+        }
+        check_source_path(Path::new("meshes/mug.obj")).unwrap();
+        check_source_path(Path::new("my-blobs/x.obj")).unwrap();
+    }
+}
