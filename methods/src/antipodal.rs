@@ -226,6 +226,8 @@ fn scored(grasp: Grasp, score: f32, cone: &Cone) -> ScoredGrasp {
     ScoredGrasp {
         grasp,
         score,
+        discriminator: None,
+        feasibility: None,
         in_cone: cone.contains(&grasp.approach()),
         cone_angle_deg: cone.angle_to(&grasp.approach()).to_degrees(),
     }

@@ -4,9 +4,12 @@
 //!   frames and control points (Eq. 4). Plain nalgebra types in `f64`.
 //! - [`gripper`]: data-driven parallel-jaw gripper descriptions (Franka Panda default).
 //! - [`task`]: progress and cancellation for long computations.
+//! - [`feasibility`]: the cloud-based feasibility term f(g | cloud) that refinement and
+//!   ranking multiply into the discriminator's score (an extension beyond the paper).
 
 pub mod conditioning;
 pub mod error;
+pub mod feasibility;
 pub mod geometry;
 pub mod gripper;
 pub mod init;
@@ -21,6 +24,7 @@ pub mod training_set;
 pub mod weights;
 
 pub use error::ModelError;
+pub use feasibility::{CloudFeasibility, FeasibilityConfig};
 pub use geometry::{
     ApproachSpace, Cone, GeometryError, Grasp, PANDA_CONTROL_POINTS, control_points,
     symmetric_control_points,

@@ -8,6 +8,8 @@
 //!   returned grasp is in the cone.
 //! - [`gradient_ascent`]: g += kappa dD/dg (6-DoF GraspNet), at most 1 cm and 0.1 rad
 //!   per step, with the cone enforced by the same projection after every step.
+//! - [`metropolis_hastings_with`]: either MH with the target D x f(g | cloud) of the
+//!   feasibility term ([`crate::feasibility`]), an extension beyond the paper.
 //!
 //! All work happens in one frame (the approach space in the sampler); rotations pivot
 //! about the grasp centre between the fingers so a proposal keeps its contact region.
@@ -19,6 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::conditioning::{control_points_f32, orthonormal_pair};
 use crate::error::ModelError;
+use crate::feasibility::CloudFeasibility;
 use crate::geometry::{Cone, Grasp, PANDA_CONTROL_POINTS};
 use crate::nets::pointnet2::points_tensor;
 use crate::nets::{BatchGrouping, Discriminator, GroupingSample, ObjectGrouping};
@@ -325,12 +328,44 @@ pub fn metropolis_hastings(
     seed: u64,
     task: &dyn Task,
 ) -> Result<Vec<Refined>, ModelError> {
+    metropolis_hastings_with(scorer, None, start, cone, cfg, seed, task)
+}
+
+/// The target of refinement: D, times f(g | cloud) of `feasibility` on the scorer's
+/// cloud when given.
+pub fn target_scores(
+    scorer: &GraspScorer<'_>,
+    feasibility: Option<&CloudFeasibility>,
+    grasps: &[Grasp],
+) -> Result<Vec<f32>, ModelError> {
+    let mut d = scorer.scores(grasps)?;
+    if let Some(f) = feasibility {
+        for (d, f) in d.iter_mut().zip(f.scores(grasps, scorer.cloud)) {
+            *d *= f;
+        }
+    }
+    Ok(d)
+}
+
+/// [`metropolis_hastings`] whose target is D x f(g | cloud) ([`target_scores`]) when
+/// `feasibility` is given: inside the cone, still 0 outside it, so the cone constraint
+/// is the same. `None` is [`metropolis_hastings`] exactly (same draws, same scores).
+/// [`Refined::score`] is the target's value.
+pub fn metropolis_hastings_with(
+    scorer: &GraspScorer<'_>,
+    feasibility: Option<&CloudFeasibility>,
+    start: &[Grasp],
+    cone: Option<&Cone>,
+    cfg: &RefineConfig,
+    seed: u64,
+    task: &dyn Task,
+) -> Result<Vec<Refined>, ModelError> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut cur: Vec<Grasp> = match cone {
         Some(c) => start.iter().map(|g| project_into_cone(g, c)).collect(),
         None => start.to_vec(),
     };
-    let mut d = scorer.scores(&cur)?;
+    let mut d = target_scores(scorer, feasibility, &cur)?;
     let mut best: Vec<Refined> = cur
         .iter()
         .zip(&d)
@@ -353,7 +388,7 @@ pub fn metropolis_hastings(
             .filter(|&i| cone.is_none_or(|c| c.contains(&proposals[i].approach())))
             .collect();
         let live_grasps: Vec<Grasp> = live.iter().map(|&i| proposals[i]).collect();
-        let live_scores = scorer.scores(&live_grasps)?;
+        let live_scores = target_scores(scorer, feasibility, &live_grasps)?;
         let mut dp = vec![0f32; proposals.len()];
         for (&i, s) in live.iter().zip(live_scores) {
             dp[i] = s;

@@ -4,6 +4,10 @@
 //! (Eq. 2-3) -> decode n latent draws in one batched forward -> score with the
 //! discriminator -> optional refinement -> rotate back and un-centre.
 //!
+//! With [`Sampler::feasibility`] enabled (the default for loaded CAPGrasp weights),
+//! refinement's target and the ranking score are D x f(g | cloud), the cloud-based
+//! feasibility term of [`crate::feasibility`] (an extension beyond the paper).
+//!
 //! The baselines' CVAEs (see [`crate::nets::cvae::Conditioning`]) decode in the centred
 //! cloud frame instead ([`Sampler::sample_unconditioned`], [`Sampler::sample_in_bins`]);
 //! [`Sampler::score_in_cone`] then scores and refines their grasps with the same
@@ -20,11 +24,12 @@ use serde::{Deserialize, Serialize};
 
 use crate::conditioning::{PreparedCloud, grasps_from_tensors};
 use crate::error::ModelError;
+use crate::feasibility::{CloudFeasibility, FeasibilityConfig};
 use crate::geometry::{ApproachSpace, Cone, Grasp};
 use crate::nets::cvae::Conditioning;
 use crate::nets::{BatchGrouping, Cvae, Discriminator, GroupingSample};
 use crate::refine::{
-    GraspScorer, RefineConfig, ScoreSmoothing, gradient_ascent, metropolis_hastings,
+    GraspScorer, RefineConfig, ScoreSmoothing, gradient_ascent, metropolis_hastings_with,
     project_into_cone, smoothed_scores,
 };
 use crate::task::Task;
@@ -64,8 +69,16 @@ impl std::str::FromStr for RefineMode {
 pub struct ScoredGrasp {
     #[serde(flatten)]
     pub grasp: Grasp,
-    /// Discriminator success probability.
+    /// The score grasps are ranked by: the discriminator's (smoothed) success
+    /// probability, times the feasibility when that term is on.
     pub score: f32,
+    /// The discriminator's (smoothed) success probability alone, for methods ranked by
+    /// the discriminator.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub discriminator: Option<f32>,
+    /// f(g | cloud) of the feasibility term, when it is on.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub feasibility: Option<f32>,
     pub in_cone: bool,
     /// Angle between the approach and the cone axis, degrees.
     pub cone_angle_deg: f64,
@@ -87,6 +100,11 @@ pub struct Sampler {
     pub refine: RefineConfig,
     /// How the returned grasps are scored (and so ranked), after any refinement.
     pub smoothing: ScoreSmoothing,
+    /// The cloud-based feasibility term in refinement's target and the ranking. Off for
+    /// networks built in memory and for [`Sampler::load_split`] (the baselines'
+    /// pairing, and the trainer's refiner); on for [`Sampler::load`] unless the weights
+    /// folder's [`FEASIBILITY_CONFIG`] says otherwise.
+    pub feasibility: FeasibilityConfig,
     /// The largest alpha seen in training (radians); wider cones condition on it.
     pub alpha_max: f64,
     /// Which weights these are: the first 12 hex digits of the SHA-256 of the CVAE's and
@@ -94,6 +112,10 @@ pub struct Sampler {
     /// Empty for networks built in memory.
     pub fingerprint: String,
 }
+
+/// Optional file in a weights folder: the [`FeasibilityConfig`] that [`Sampler::load`]
+/// uses instead of the default (e.g. `{"enabled": false}` for the paper's sampler).
+pub const FEASIBILITY_CONFIG: &str = "feasibility.json";
 
 /// First 12 hex digits of the SHA-256 over the files' bytes, in order.
 pub(crate) fn fingerprint_of(files: &[std::path::PathBuf]) -> Result<String, ModelError> {
@@ -118,6 +140,7 @@ impl Sampler {
             device,
             refine: RefineConfig::default(),
             smoothing: ScoreSmoothing::default(),
+            feasibility: FeasibilityConfig::disabled(),
             alpha_max: std::f64::consts::FRAC_PI_2,
             fingerprint: String::new(),
         }
@@ -141,6 +164,7 @@ impl Sampler {
         {
             s.alpha_max = a.to_radians();
         }
+        s.feasibility = read_feasibility(dir)?;
         Ok(s)
     }
 
@@ -223,21 +247,39 @@ impl Sampler {
             from: 0.5,
             to: 0.95,
         };
-        let smoothed = |grasps: &[Grasp], salt: u64| {
-            smoothed_scores(&scorer, grasps, &self.smoothing, seed ^ salt, CHUNK)
+        let feasibility = self.feasibility_term()?;
+        let feasibility = feasibility.as_ref();
+        // The ranking score of grasps: smoothed D, times f(g | cloud) when the term is on
+        // (f at the grasp itself: the geometry needs no smoothing).
+        let ranked = |grasps: &[Grasp], salt: u64| -> Result<Ranked, ModelError> {
+            let d = smoothed_scores(&scorer, grasps, &self.smoothing, seed ^ salt, CHUNK)?;
+            Ok(Ranked::new(
+                d,
+                feasibility.map(|f| f.scores(grasps, &disc_points)),
+            ))
         };
-        // Every method's grasps are ranked by the same (smoothed) score, refined or not.
-        let refined: Vec<(Grasp, f32)> = match refine {
+        // Every method's grasps are ranked by the same score, refined or not.
+        let (refined, ranking): (Vec<Grasp>, Ranked) = match refine {
             RefineMode::None => {
-                let s = smoothed(&approach, 0x5c0e)?;
-                approach.into_iter().zip(s).collect()
+                let r = ranked(&approach, 0x5c0e)?;
+                (approach, r)
             }
             RefineMode::Unconstrained | RefineMode::Constrained | RefineMode::Gradient => {
                 let c = (refine != RefineMode::Unconstrained).then_some(&cone_a);
+                // MH's target is D x f inside the cone when the term is on; gradient
+                // ascent follows D alone and the term enters when the best is kept.
                 let chains = if refine == RefineMode::Gradient {
                     gradient_ascent(&scorer, &approach, c, &self.refine, &sub)?
                 } else {
-                    metropolis_hastings(&scorer, &approach, c, &self.refine, seed ^ 0x5eed, &sub)?
+                    metropolis_hastings_with(
+                        &scorer,
+                        feasibility,
+                        &approach,
+                        c,
+                        &self.refine,
+                        seed ^ 0x5eed,
+                        &sub,
+                    )?
                 };
                 let ends: Vec<Grasp> = chains.into_iter().map(|r| r.grasp).collect();
                 // "Keep the best", judged by the ranking score: the chain picked its best
@@ -253,27 +295,30 @@ impl Sampler {
                 };
                 // The same jitter for both (common random numbers): an unmoved grasp ties and a
                 // moved one is compared on equal terms.
-                let (end_s, start_s) = (smoothed(&ends, 0x5c0e)?, smoothed(&starts, 0x5c0e)?);
+                let (end_s, start_s) = (ranked(&ends, 0x5c0e)?, ranked(&starts, 0x5c0e)?);
                 let kept: Vec<Grasp> = ends
                     .into_iter()
-                    .zip(end_s)
-                    .zip(starts.into_iter().zip(start_s))
+                    .zip(end_s.score)
+                    .zip(starts.into_iter().zip(start_s.score))
                     .map(|(end, start)| if end.1 >= start.1 { end.0 } else { start.0 })
                     .collect();
                 // Ranked by a fresh jitter: the one that chose is biased towards its own
                 // errors (the larger of two noisy numbers).
-                let s = smoothed(&kept, 0x5c10)?;
-                kept.into_iter().zip(s).collect()
+                let r = ranked(&kept, 0x5c10)?;
+                (kept, r)
             }
         };
         let mut grasps: Vec<ScoredGrasp> = refined
             .iter()
-            .map(|(g, score)| {
+            .enumerate()
+            .map(|(i, g)| {
                 let g = disc_cloud.grasp_from_approach(&space, g);
                 let v = g.approach();
                 ScoredGrasp {
                     grasp: g,
-                    score: *score,
+                    score: ranking.score[i],
+                    discriminator: Some(ranking.discriminator[i]),
+                    feasibility: ranking.feasibility.as_ref().map(|f| f[i]),
                     in_cone: cone.contains(&v),
                     cone_angle_deg: cone.angle_to(&v).to_degrees(),
                 }
@@ -443,11 +488,12 @@ impl Sampler {
         cone: &Cone,
         grasps: &[Grasp],
     ) -> Result<Vec<f32>, ModelError> {
-        self.scores_in_cone_with(cloud, cone, grasps, &ScoreSmoothing::none(), 0)
+        self.scores_in_cone_with(cloud, cone, grasps, &ScoreSmoothing::none(), false, 0)
     }
 
-    /// [`Sampler::scores_in_cone`] through [`Sampler::smoothing`]: the scores grasps are
-    /// ranked by when sampled or refined, for measuring that ranking.
+    /// [`Sampler::scores_in_cone`] through [`Sampler::smoothing`] and, when it is on,
+    /// times the feasibility term: the scores grasps are ranked by when sampled or
+    /// refined, for measuring that ranking.
     pub fn ranking_scores_in_cone(
         &self,
         cloud: &[Point3<f32>],
@@ -456,7 +502,7 @@ impl Sampler {
         seed: u64,
     ) -> Result<Vec<f32>, ModelError> {
         self.smoothing.validate()?;
-        self.scores_in_cone_with(cloud, cone, grasps, &self.smoothing, seed)
+        self.scores_in_cone_with(cloud, cone, grasps, &self.smoothing, true, seed)
     }
 
     fn scores_in_cone_with(
@@ -465,6 +511,7 @@ impl Sampler {
         cone: &Cone,
         grasps: &[Grasp],
         smoothing: &ScoreSmoothing,
+        with_feasibility: bool,
         seed: u64,
     ) -> Result<Vec<f32>, ModelError> {
         let (space, disc_cloud, approach) = self.to_approach_space(cloud, cone, grasps)?;
@@ -475,7 +522,23 @@ impl Sampler {
             grouping: &disc_cloud.grouping,
             device: &self.device,
         };
-        smoothed_scores(&scorer, &approach, smoothing, seed ^ 0x5c0e, CHUNK)
+        let d = smoothed_scores(&scorer, &approach, smoothing, seed ^ 0x5c0e, CHUNK)?;
+        let feasibility = match with_feasibility {
+            true => self.feasibility_term()?,
+            false => None,
+        };
+        Ok(match feasibility {
+            Some(f) => Ranked::new(d, Some(f.scores(&approach, &disc_points))).score,
+            None => d,
+        })
+    }
+
+    /// The feasibility term of [`Sampler::feasibility`], `None` when it is off.
+    pub fn feasibility_term(&self) -> Result<Option<CloudFeasibility>, ModelError> {
+        if !self.feasibility.enabled {
+            return Ok(None);
+        }
+        CloudFeasibility::franka_panda(&self.feasibility).map(Some)
     }
 
     /// Caller-frame grasps on `cloud` as the discriminator sees them: the cone's approach
@@ -497,6 +560,42 @@ impl Sampler {
             .collect();
         Ok((space, disc_cloud, approach))
     }
+}
+
+/// Ranking scores of a batch of grasps: the discriminator's, the feasibility (when on)
+/// and their product, the score.
+struct Ranked {
+    discriminator: Vec<f32>,
+    feasibility: Option<Vec<f32>>,
+    score: Vec<f32>,
+}
+
+impl Ranked {
+    fn new(discriminator: Vec<f32>, feasibility: Option<Vec<f32>>) -> Self {
+        let score = match &feasibility {
+            Some(f) => discriminator.iter().zip(f).map(|(d, f)| d * f).collect(),
+            None => discriminator.clone(),
+        };
+        Self {
+            discriminator,
+            feasibility,
+            score,
+        }
+    }
+}
+
+/// The feasibility config of a weights folder: its [`FEASIBILITY_CONFIG`], else the
+/// default (on).
+fn read_feasibility(dir: &Path) -> Result<FeasibilityConfig, ModelError> {
+    let path = dir.join(FEASIBILITY_CONFIG);
+    let config = match std::fs::read_to_string(&path) {
+        Ok(text) => serde_json::from_str::<FeasibilityConfig>(&text)
+            .map_err(|e| ModelError::BadConfig(format!("{}: {e}", path.display())))?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => FeasibilityConfig::default(),
+        Err(e) => return Err(ModelError::io(&path, e)),
+    };
+    config.validate()?;
+    Ok(config)
 }
 
 /// Decode one grasp per condition row with `cvae` on the centred `points` (grouped as

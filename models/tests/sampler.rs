@@ -5,9 +5,10 @@ mod common;
 
 use candle_core::Device;
 use capgrasp_models::conditioning::PreparedCloud;
+use capgrasp_models::feasibility::{CloudFeasibility, FeasibilityConfig};
 use capgrasp_models::refine::{
     GraspScorer, RefineConfig, ScoreSmoothing, gradient_ascent, metropolis_hastings,
-    project_into_cone, smoothed_scores,
+    metropolis_hastings_with, project_into_cone, smoothed_scores,
 };
 use capgrasp_models::task::Silent;
 use capgrasp_models::weights::{self, build_cvae, build_discriminator};
@@ -63,8 +64,10 @@ fn a_top_down_grasp_in_approach_space_lands_in_the_cone() {
 #[test]
 fn weights_load_and_sampling_is_deterministic() {
     let dir = tempfile::tempdir().unwrap();
-    let in_memory = save_random_weights(dir.path());
+    let mut in_memory = save_random_weights(dir.path());
     let loaded = Sampler::load(dir.path()).unwrap();
+    // The same networks and the same ranking (loaded weights have the feasibility term on).
+    in_memory.feasibility = loaded.feasibility.clone();
     let cloud = box_cloud(Vector3::new(0.1, 0.0, 0.5), 500, 6);
     let cone = Cone::from_degrees(Vector3::new(0.0, 0.0, -1.0), 45.0).unwrap();
     let a = loaded
@@ -169,6 +172,12 @@ proptest! {
         let mh = metropolis_hastings(&scorer, &grasps, Some(&cone), &cfg, seed, &Silent).unwrap();
         for r in &mh {
             prop_assert!(cone.contains(&r.grasp.approach()), "MH left the cone: {} deg > {half_angle}", cone.angle_to(&r.grasp.approach()).to_degrees());
+        }
+        // With the feasibility term in the target: the same constraint.
+        let feasibility = CloudFeasibility::franka_panda(&FeasibilityConfig::default()).unwrap();
+        let mh_f = metropolis_hastings_with(&scorer, Some(&feasibility), &grasps, Some(&cone), &cfg, seed, &Silent).unwrap();
+        for r in &mh_f {
+            prop_assert!(cone.contains(&r.grasp.approach()), "MH with f left the cone: {} deg > {half_angle}", cone.angle_to(&r.grasp.approach()).to_degrees());
         }
         let ga = gradient_ascent(&scorer, &grasps, Some(&cone), &cfg, &Silent).unwrap();
         for r in &ga {

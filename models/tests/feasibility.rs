@@ -1,0 +1,284 @@
+//! The cloud-based feasibility term: what it penalises, what it leaves alone, that it
+//! never moves a grasp out of the cone, and that switching it off gives back the
+//! paper's sampler bit for bit.
+
+mod common;
+
+use capgrasp_models::feasibility::{CloudFeasibility, FeasibilityConfig};
+use capgrasp_models::sampler::FEASIBILITY_CONFIG;
+use capgrasp_models::task::Silent;
+use capgrasp_models::{Cone, Grasp, RefineMode, Sampler};
+use common::*;
+use nalgebra::{Point3, Vector3};
+
+/// What the shipped weights sampled on [`golden_run`]'s cloud before the feasibility
+/// term existed (written by the sampler of commit dae1762).
+const GOLDEN: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/tests/data/sampler_golden.json"
+);
+
+fn shipped() -> Sampler {
+    Sampler::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("weights")).unwrap()
+}
+
+fn golden_cloud() -> Vec<Point3<f32>> {
+    box_cloud(Vector3::new(0.1, 0.0, 0.5), 600, 6)
+}
+
+fn golden_cone() -> Cone {
+    Cone::from_degrees(Vector3::new(0.0, 0.3, -1.0), 40.0).unwrap()
+}
+
+/// The grasps, scores and cone flags of `s` on a small box cloud, for no refinement and
+/// both Metropolis-Hastings refinements.
+fn golden_run(s: &Sampler) -> serde_json::Value {
+    let mut runs = serde_json::Map::new();
+    for mode in [
+        RefineMode::None,
+        RefineMode::Constrained,
+        RefineMode::Unconstrained,
+    ] {
+        let out = s
+            .sample(&golden_cloud(), &golden_cone(), 24, mode, 7, &Silent)
+            .unwrap();
+        let rows: Vec<serde_json::Value> = out
+            .grasps
+            .iter()
+            .map(|g| {
+                serde_json::json!({
+                    "q": g.grasp.wxyz(),
+                    "p": g.grasp.position_array(),
+                    "score": g.score,
+                    "in_cone": g.in_cone,
+                })
+            })
+            .collect();
+        runs.insert(format!("{mode:?}"), serde_json::Value::Array(rows));
+    }
+    serde_json::Value::Object(runs)
+}
+
+#[test]
+fn switched_off_it_reproduces_the_paper_sampler_bit_for_bit() {
+    let mut s = shipped();
+    assert!(s.feasibility.enabled, "loaded CAPGrasp weights have it on");
+    s.feasibility = FeasibilityConfig::disabled();
+    let golden: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(GOLDEN).unwrap()).unwrap();
+    // serde_json writes the shortest representation that reads back to the same f64 /
+    // f32, so equal values are equal bits.
+    assert_eq!(golden_run(&s), golden);
+    // And with it on, the same request returns other grasps.
+    s.feasibility = FeasibilityConfig::default();
+    assert_ne!(golden_run(&s), golden);
+}
+
+/// A grasp approaching along -z whose pads close along y on the point `centre`.
+fn top_down_closing_along_y(centre: Vector3<f64>) -> Grasp {
+    let g = grasp_towards(
+        Vector3::new(0.0, 0.0, -1.0),
+        centre,
+        std::f64::consts::FRAC_PI_2,
+    );
+    assert!(g.closing_axis().y.abs() > 0.999, "{:?}", g.closing_axis());
+    assert!(g.approach().z < -0.999);
+    g
+}
+
+/// The 6 x 4 x 8 cm box of `box_cloud` at the origin, densely sampled.
+fn cloud() -> Vec<Point3<f32>> {
+    box_cloud(Vector3::zeros(), 2000, 11)
+}
+
+fn f_of(g: &Grasp, cloud: &[Point3<f32>]) -> f32 {
+    let f = CloudFeasibility::franka_panda(&FeasibilityConfig::default()).unwrap();
+    f.scores(std::slice::from_ref(g), cloud)[0]
+}
+
+#[test]
+fn a_clear_antipodal_grasp_on_the_box_is_left_alone() {
+    let cloud = cloud();
+    // Pads across the 4 cm side, 1.5 cm below the top face: the palm stays above the
+    // box, the fingers 2 cm clear of its sides.
+    let clear = top_down_closing_along_y(Vector3::new(0.0, 0.0, 0.025));
+    let f = CloudFeasibility::franka_panda(&FeasibilityConfig::default()).unwrap();
+    let counts = f.counts(&clear, &cloud);
+    assert!(counts.in_hand < 0.5, "{counts:?}");
+    assert!(counts.between_pads > 30.0, "{counts:?}");
+    assert!(f_of(&clear, &cloud) > 0.99, "{}", f_of(&clear, &cloud));
+    // One stray point inside the palm (a scan outlier) does not change that.
+    let mut noisy = cloud.clone();
+    noisy.push(Point3::new(0.0, 0.0, 0.06));
+    assert!(f_of(&clear, &noisy) > 0.99);
+}
+
+#[test]
+fn a_hand_through_the_box_is_penalised() {
+    let cloud = cloud();
+    // The same grasp 6 cm deeper: the palm is inside the box.
+    let palm_in = top_down_closing_along_y(Vector3::new(0.0, 0.0, -0.035));
+    let f = CloudFeasibility::franka_panda(&FeasibilityConfig::default()).unwrap();
+    assert!(f.counts(&palm_in, &cloud).in_hand > 20.0);
+    assert!(f_of(&palm_in, &cloud) < 1e-3, "{}", f_of(&palm_in, &cloud));
+    // Shifted 3 cm along the closing axis: one finger passes through the box side.
+    let finger_in = top_down_closing_along_y(Vector3::new(0.0, 0.03, 0.025));
+    assert!(f.counts(&finger_in, &cloud).in_hand > 5.0);
+    assert!(
+        f_of(&finger_in, &cloud) < 0.05,
+        "{}",
+        f_of(&finger_in, &cloud)
+    );
+}
+
+#[test]
+fn a_grasp_closing_on_nothing_gets_a_low_value() {
+    let cloud = cloud();
+    // Far from the cloud: nothing anywhere near the hand.
+    let far = top_down_closing_along_y(Vector3::new(0.3, 0.2, 0.0));
+    assert_eq!(f_of(&far, &cloud), 0.0);
+    // Beside the box, the pads 1 cm past its 6 cm side: clear, but nothing between them.
+    let beside = top_down_closing_along_y(Vector3::new(0.0505, 0.0, 0.025));
+    let f = CloudFeasibility::franka_panda(&FeasibilityConfig::default()).unwrap();
+    let counts = f.counts(&beside, &cloud);
+    assert!(
+        counts.in_hand < 0.5 && counts.between_pads < 0.5,
+        "{counts:?}"
+    );
+    assert!(f_of(&beside, &cloud) < 0.2);
+}
+
+#[test]
+fn scores_are_the_same_in_parallel_and_in_any_frame() {
+    let cloud = cloud();
+    let grasps: Vec<Grasp> = (0..300)
+        .map(|i| {
+            let t = i as f64 * 0.37;
+            grasp_towards(
+                Vector3::new(t.sin(), t.cos(), -1.0),
+                Vector3::new(
+                    0.02 * t.cos(),
+                    0.02 * (1.3 * t).sin(),
+                    0.03 * (0.7 * t).cos(),
+                ),
+                t,
+            )
+        })
+        .collect();
+    let f = CloudFeasibility::franka_panda(&FeasibilityConfig::default()).unwrap();
+    let all = f.scores(&grasps, &cloud);
+    for (g, v) in grasps.iter().zip(&all) {
+        assert_eq!(*v, f.scores(std::slice::from_ref(g), &cloud)[0]);
+    }
+    assert!(all.iter().all(|v| (0.0..=1.0).contains(v)));
+    assert!(all.iter().any(|v| *v > 0.9) && all.iter().any(|v| *v < 0.1));
+    // Moving the cloud and the grasps together changes nothing but rounding.
+    let iso = nalgebra::Isometry3::new(Vector3::new(0.3, -0.1, 0.7), Vector3::new(0.4, 1.1, -0.2));
+    let moved: Vec<Point3<f32>> = cloud
+        .iter()
+        .map(|p| (iso * p.cast::<f64>()).cast::<f32>())
+        .collect();
+    let moved_grasps: Vec<Grasp> = grasps.iter().map(|g| g.transformed_by(&iso)).collect();
+    for (a, b) in f.scores(&moved_grasps, &moved).iter().zip(&all) {
+        assert!((a - b).abs() < 0.02, "{a} vs {b}");
+    }
+}
+
+#[test]
+fn switched_on_it_keeps_the_cone_and_ranks_by_the_product() {
+    let s = shipped();
+    let cloud = golden_cloud();
+    for (axis, alpha) in [
+        (Vector3::new(0.0, 0.3, -1.0), 30.0),
+        (Vector3::new(1.0, 0.0, 0.0), 60.0),
+        (Vector3::new(0.0, -1.0, 0.2), 15.0),
+    ] {
+        let cone = Cone::from_degrees(axis, alpha).unwrap();
+        let out = s
+            .sample(&cloud, &cone, 40, RefineMode::Constrained, 3, &Silent)
+            .unwrap();
+        assert_eq!(out.kept_ratio, 1.0);
+        assert!(out.grasps.iter().all(|g| g.in_cone));
+        for g in &out.grasps {
+            let (d, f) = (g.discriminator.unwrap(), g.feasibility.unwrap());
+            assert_eq!(g.score, d * f);
+            assert!((0.0..=1.0).contains(&f));
+        }
+        assert!(out.grasps.windows(2).all(|w| w[0].score >= w[1].score));
+    }
+    // Switched off: the discriminator's score alone, no feasibility in the output.
+    let mut off = shipped();
+    off.feasibility = FeasibilityConfig::disabled();
+    let out = off
+        .sample(&cloud, &golden_cone(), 10, RefineMode::None, 3, &Silent)
+        .unwrap();
+    for g in &out.grasps {
+        assert_eq!(g.feasibility, None);
+        assert_eq!(g.discriminator, Some(g.score));
+    }
+    let json = serde_json::to_value(out.grasps[0]).unwrap();
+    assert!(json.get("feasibility").is_none() && json.get("discriminator").is_some());
+}
+
+#[test]
+fn the_ranking_scores_include_the_term_and_the_plain_scores_do_not() {
+    let s = shipped();
+    let cloud = golden_cloud();
+    let cone = golden_cone();
+    let grasps: Vec<Grasp> = s
+        .sample(&cloud, &cone, 12, RefineMode::None, 5, &Silent)
+        .unwrap()
+        .grasps
+        .iter()
+        .map(|g| g.grasp)
+        .collect();
+    let mut off = shipped();
+    off.feasibility = FeasibilityConfig::disabled();
+    assert_eq!(
+        s.scores_in_cone(&cloud, &cone, &grasps).unwrap(),
+        off.scores_in_cone(&cloud, &cone, &grasps).unwrap()
+    );
+    let on = s.ranking_scores_in_cone(&cloud, &cone, &grasps, 1).unwrap();
+    let d = off
+        .ranking_scores_in_cone(&cloud, &cone, &grasps, 1)
+        .unwrap();
+    assert!(on.iter().zip(&d).all(|(a, b)| a <= b));
+    assert_ne!(on, d);
+}
+
+#[test]
+fn a_weights_folder_can_switch_it_off() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("weights");
+    for f in [
+        "sampler.json",
+        "sampler.safetensors",
+        "discriminator.json",
+        "discriminator.safetensors",
+    ] {
+        std::fs::copy(src.join(f), dir.path().join(f)).unwrap();
+    }
+    assert_eq!(
+        Sampler::load(dir.path()).unwrap().feasibility,
+        FeasibilityConfig::default()
+    );
+    let file = dir.path().join(FEASIBILITY_CONFIG);
+    std::fs::write(&file, r#"{"enabled": false}"#).unwrap();
+    assert_eq!(
+        Sampler::load(dir.path()).unwrap().feasibility,
+        FeasibilityConfig::disabled()
+    );
+    std::fs::write(&file, r#"{"margin": 0.004, "stray_points": 0}"#).unwrap();
+    let s = Sampler::load(dir.path()).unwrap();
+    assert!(s.feasibility.enabled);
+    assert_eq!(
+        (s.feasibility.margin, s.feasibility.stray_points),
+        (0.004, 0.0)
+    );
+    // A misspelt key or a bad value is an error, not a silent default.
+    for bad in [r#"{"enable": false}"#, r#"{"margin": -1}"#, "not json"] {
+        std::fs::write(&file, bad).unwrap();
+        let e = Sampler::load(dir.path()).err().expect(bad).to_string();
+        assert!(e.contains("feasibility"), "{e}");
+    }
+}
