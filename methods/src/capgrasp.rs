@@ -1,4 +1,10 @@
 //! CAPGrasp with no (`-nr`), unconstrained (`-ur`) and constrained (`-cr`) refinement.
+//!
+//! The sampler these methods share comes from `Sampler::load`, so it carries the
+//! weights folder's feasibility config: by default the cloud-based feasibility term is
+//! on (Metropolis-Hastings targets D x f inside the cone, grasps are ranked by D x f; an
+//! extension beyond the paper, docs/models.md); a `feasibility.json` with
+//! `{"enabled": false}` in the folder gives the paper's sampler.
 
 use std::sync::Arc;
 

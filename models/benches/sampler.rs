@@ -7,6 +7,9 @@
 //! the candle graph (training, gradients) and the fused inference path that sampling and
 //! scoring use, with their fraction of the measured matmul peak.
 //!
+//! The cloud-based feasibility term is timed on 200 grasps x 1024 points (the
+//! discriminator's cloud in the approach space, the sampler's own grasps).
+//!
 //! Run: `cargo bench -p capgrasp-models --bench sampler`. The weights are freshly
 //! initialised: the cost of a forward pass does not depend on their values.
 
@@ -16,6 +19,7 @@ use std::time::{Duration, Instant};
 use candle_core::{Device, Tensor};
 use capgrasp_models::conditioning::PreparedCloud;
 use capgrasp_models::conditioning::control_points_f32;
+use capgrasp_models::feasibility::{CloudFeasibility, FeasibilityConfig};
 use capgrasp_models::nets::pointnet2::points_tensor;
 use capgrasp_models::nets::{
     BatchGrouping, CvaeConfig, DiscriminatorConfig, GroupingSample, PointNet2,
@@ -131,6 +135,8 @@ fn bench(c: &mut Criterion) {
         .unwrap();
     let cone_a = Cone::new(-Vector3::y(), cone.half_angle()).unwrap();
     let cfg = RefineConfig::default();
+    let feasibility = CloudFeasibility::franka_panda(&FeasibilityConfig::default()).unwrap();
+    let feasibility_s = time(|| drop(black_box(feasibility.scores(&starts, &pts))), 20);
     let mh_s = time(
         || {
             drop(black_box(
@@ -239,13 +245,15 @@ fn bench(c: &mut Criterion) {
 
     println!(
         "capgrasp-bench matmul_1024_ms={:.2} peak_gflops={:.1} sample_score_200_ms={:.1} forward_gflops={:.1} \
-         fraction_of_peak={:.3} constrained_mh_20x200_ms={:.0} threads={}",
+         fraction_of_peak={:.3} constrained_mh_20x200_ms={:.0} feasibility_200x{}_ms={:.2} threads={}",
         mm * 1e3,
         peak / 1e9,
         sample_s * 1e3,
         flops / sample_s / 1e9,
         flops / sample_s / peak,
         mh_s * 1e3,
+        pts.len(),
+        feasibility_s * 1e3,
         rayon::current_num_threads(),
     );
 
@@ -261,6 +269,9 @@ fn bench(c: &mut Criterion) {
     });
     g.bench_function("constrained_mh_20_steps_200", |bch| {
         bch.iter(|| metropolis_hastings(&scorer, &starts, Some(&cone_a), &cfg, 9, &Silent).unwrap())
+    });
+    g.bench_function("feasibility_200x1024", |bch| {
+        bch.iter(|| feasibility.scores(&starts, &pts))
     });
     g.bench_function("decoder_forward_200_graph", |bch| {
         bch.iter(|| decoder_case.graph())

@@ -74,9 +74,8 @@ impl FeasibilityConfig {
 
     pub fn validate(&self) -> Result<(), ModelError> {
         let ok = |v: f64| v.is_finite() && v >= 0.0;
-        if !(ok(self.margin) && ok(self.stray_points) && ok(self.collision_weight))
-            || !(self.closing_points.is_finite() && self.closing_points > 0.0)
-        {
+        let counts_ok = ok(self.margin) && ok(self.stray_points) && ok(self.collision_weight);
+        if !(counts_ok && self.closing_points.is_finite() && self.closing_points > 0.0) {
             return Err(ModelError::BadConfig(format!(
                 "feasibility needs finite margin, stray_points, collision_weight >= 0 and \
                  closing_points > 0, got {self:?}"
