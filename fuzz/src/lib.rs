@@ -9,6 +9,9 @@ const LIMITS: Limits = Limits {
     max_points: 100_000,
     max_faces: 200_000,
     max_bytes: 4_000_000,
+    max_decoded_bytes: 16_000_000,
+    decoded_bytes_per_input_byte: 3,
+    decoded_bytes_floor: 1_000_000,
 };
 
 pub fn read(data: &[u8], format: Option<Format>) {

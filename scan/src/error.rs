@@ -32,6 +32,18 @@ pub enum ScanError {
         count: u64,
         limit: u64,
     },
+    /// The decoded scan would not fit the memory a parse of this file may use.
+    #[error(
+        "{format} file would need {needed} bytes of memory once decoded ({what}), more than \
+         the {budget} bytes allowed for a file of {input} bytes"
+    )]
+    TooMuchMemory {
+        format: Format,
+        what: String,
+        needed: u64,
+        budget: u64,
+        input: u64,
+    },
     /// The data ends before what the header (or the structure) promised.
     #[error("truncated {format} file: {detail}")]
     Truncated { format: Format, detail: String },
@@ -61,8 +73,21 @@ pub enum ScanError {
     Unsupported { format: Format, detail: String },
     #[error("the {format} file holds no points")]
     NoPoints { format: Format },
-    #[error("invalid scale {0}: it must be a positive, finite number of metres per file unit")]
+    #[error(
+        "invalid scale {0:e}: it must be a positive number of metres per file unit between \
+         1.2e-38 and 3.4e38 (0.001 for a millimetre file)"
+    )]
     InvalidScale(f64),
+    /// A valid scale that takes a coordinate out of the finite `f32` range.
+    #[error(
+        "scale {scale:e} makes point {index} ({coordinate:e} in file units) infinite: scaled \
+         coordinates must be finite metres; check the scale (0.001 for a millimetre file)"
+    )]
+    ScaleOverflow {
+        scale: f64,
+        index: u64,
+        coordinate: f32,
+    },
     #[error(
         "the object is {extent_m} m across after scaling, outside the plausible {min_m}..{max_m} m; \
          the file is probably in {suggested} (try --scale {suggested_scale})"
@@ -143,7 +168,9 @@ impl ScanError {
             Self::Io { .. } | Self::Write { .. } | Self::CannotWrite { .. } => ErrorKind::Io,
             Self::Empty => ErrorKind::Empty,
             Self::UnknownFormat { .. } => ErrorKind::UnknownFormat,
-            Self::FileTooLarge { .. } | Self::TooLarge { .. } => ErrorKind::TooLarge,
+            Self::FileTooLarge { .. } | Self::TooLarge { .. } | Self::TooMuchMemory { .. } => {
+                ErrorKind::TooLarge
+            }
             Self::Truncated { .. } => ErrorKind::Truncated,
             Self::Malformed { .. } => ErrorKind::Malformed,
             Self::CountMismatch { .. } => ErrorKind::CountMismatch,
@@ -151,7 +178,7 @@ impl ScanError {
             Self::NonFinite { .. } => ErrorKind::NonFinite,
             Self::Unsupported { .. } => ErrorKind::Unsupported,
             Self::NoPoints { .. } => ErrorKind::NoPoints,
-            Self::InvalidScale(_) => ErrorKind::InvalidScale,
+            Self::InvalidScale(_) | Self::ScaleOverflow { .. } => ErrorKind::InvalidScale,
             Self::ImplausibleExtent { .. } => ErrorKind::ImplausibleExtent,
         }
     }

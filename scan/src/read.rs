@@ -18,9 +18,86 @@ pub(crate) struct RawScan {
     pub encoding: Option<Encoding>,
 }
 
+/// The memory a parse may decode into (see [`crate::Limits::decoded_budget`]), checked
+/// from counts before the vectors are allocated.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Budget {
+    format: Format,
+    input: u64,
+    limit: u64,
+}
+
+/// Bytes one decoded point takes: position, and normal and colour when kept.
+pub(crate) fn point_bytes(normals: bool, colors: bool) -> u64 {
+    12 + if normals { 12 } else { 0 } + if colors { 3 } else { 0 }
+}
+
+/// Bytes one decoded triangle takes.
+pub(crate) const TRIANGLE_BYTES: u64 = 12;
+
+impl Budget {
+    pub fn new(format: Format, input_len: usize, limits: &crate::Limits) -> Self {
+        Self {
+            format,
+            input: input_len as u64,
+            limit: limits.decoded_budget(input_len as u64),
+        }
+    }
+
+    /// Fail unless `needed` bytes fit; `what` says what they are for the message.
+    pub fn check(&self, needed: u64, what: impl FnOnce() -> String) -> Result<(), ScanError> {
+        if needed <= self.limit {
+            return Ok(());
+        }
+        Err(ScanError::TooMuchMemory {
+            format: self.format,
+            what: what(),
+            needed,
+            budget: self.limit,
+            input: self.input,
+        })
+    }
+
+    /// [`Self::check`] for `points` points (with the given channels) and `triangles`
+    /// triangles, plus `scratch` bytes of working memory.
+    pub fn check_scan(
+        &self,
+        points: u64,
+        normals: bool,
+        colors: bool,
+        triangles: u64,
+        scratch: u64,
+    ) -> Result<(), ScanError> {
+        let needed = points
+            .saturating_mul(point_bytes(normals, colors))
+            .saturating_add(triangles.saturating_mul(TRIANGLE_BYTES))
+            .saturating_add(scratch);
+        self.check(needed, || {
+            let mut what = format!("{points} points");
+            if triangles > 0 {
+                what.push_str(&format!(", {triangles} triangles"));
+            }
+            if scratch > 0 {
+                what.push_str(&format!(", {scratch} bytes of working memory"));
+            }
+            what
+        })
+    }
+}
+
 /// Read a scan file. The format comes from `options.format`, else the file's magic
 /// bytes, else its extension, else its content.
 pub fn read_path(path: &Path, options: &ReadOptions) -> Result<Scan, ScanError> {
+    read_path_named(path, path.file_name().and_then(|n| n.to_str()), options)
+}
+
+/// [`read_path`] for a file whose own name says nothing (an upload's temp file):
+/// `name_hint` stands in for it. The size is checked before the file is read.
+pub fn read_path_named(
+    path: &Path,
+    name_hint: Option<&str>,
+    options: &ReadOptions,
+) -> Result<Scan, ScanError> {
     let io_err = |source| ScanError::Io {
         path: path.to_path_buf(),
         source,
@@ -38,8 +115,7 @@ pub fn read_path(path: &Path, options: &ReadOptions) -> Result<Scan, ScanError> 
         });
     }
     let bytes = std::fs::read(path).map_err(io_err)?;
-    let name = path.file_name().and_then(|n| n.to_str());
-    read_bytes(&bytes, name, options)
+    read_bytes(&bytes, name_hint, options)
 }
 
 /// Read a scan from memory (an upload). `name_hint` is a file name or extension used
@@ -49,7 +125,7 @@ pub fn read_bytes(
     name_hint: Option<&str>,
     options: &ReadOptions,
 ) -> Result<Scan, ScanError> {
-    if !(options.scale.is_finite() && options.scale > 0.0) {
+    if !(options.scale >= f32::MIN_POSITIVE as f64 && options.scale <= f32::MAX as f64) {
         return Err(ScanError::InvalidScale(options.scale));
     }
     if bytes.len() as u64 > options.limits.max_bytes {

@@ -223,11 +223,26 @@ impl Scan {
 
     /// Multiply every coordinate by `factor` (e.g. metres per file unit).
     pub fn scale_by(&mut self, factor: f64) -> Result<(), ScanError> {
-        if !(factor.is_finite() && factor > 0.0) {
+        // Coordinates are f32: the factor must be a normal positive f32 as well.
+        if !(factor >= f32::MIN_POSITIVE as f64 && factor <= f32::MAX as f64) {
             return Err(ScanError::InvalidScale(factor));
         }
+        let f = factor as f32;
         if factor != 1.0 {
-            let f = factor as f32;
+            // Check before changing anything, so a refused scale leaves the scan as it was.
+            let overflow = self.points.iter().enumerate().find_map(|(i, p)| {
+                p.coords
+                    .iter()
+                    .find(|c| !(**c * f).is_finite())
+                    .map(|&c| (i, c))
+            });
+            if let Some((index, coordinate)) = overflow {
+                return Err(ScanError::ScaleOverflow {
+                    scale: factor,
+                    index: index as u64,
+                    coordinate,
+                });
+            }
             for p in &mut self.points {
                 p.coords *= f;
             }

@@ -160,6 +160,7 @@ fn read_all_ways(bytes: &[u8], format: WriteFormat) -> Result<(), String> {
             max_points: 50,
             max_faces: 50,
             max_bytes: 100_000,
+            ..Limits::default()
         },
         ..ReadOptions::default()
     };

@@ -1,11 +1,13 @@
-//! Wavefront OBJ, read with `tobj` (positions, faces fan-triangulated, per-vertex
-//! normals and colours when present) and written by hand.
+//! Wavefront OBJ, read and written by hand: positions, faces fan-triangulated, per-vertex
+//! normals (scattered from `vn` indices) and colours when present. Read in passes that
+//! count first, so a polygon of millions of corners is refused before anything is
+//! allocated (`tobj` kept 24 bytes per corner and triangulated before any limit).
 
 use std::io::Write;
 
 use nalgebra::{Point3, Vector3};
 
-use crate::read::RawScan;
+use crate::read::{Budget, RawScan};
 use crate::{Encoding, Format, Limits, Scan, ScanError};
 
 const F: Format = Format::Obj;
@@ -33,168 +35,168 @@ pub(crate) fn looks_like(bytes: &[u8]) -> bool {
         })
 }
 
-pub(crate) fn read(bytes: &[u8], limits: &Limits) -> Result<RawScan, ScanError> {
-    // tobj has no header to check sizes against: bound the work by counting lines.
-    let vertex_lines = bytes
-        .split(|&b| b == b'\n')
-        .filter(|l| l.starts_with(b"v "))
-        .count();
-    if vertex_lines > limits.max_points {
-        return Err(ScanError::TooLarge {
-            format: F,
-            what: "vertices",
-            count: vertex_lines as u64,
-            limit: limits.max_points as u64,
-        });
-    }
-    check_indices(bytes)?;
-    let options = load_options();
-    let mut reader = std::io::Cursor::new(bytes);
-    // Materials are irrelevant to grasping; never touch the file system for them.
-    let (models, _materials) = tobj::load_obj_buf(&mut reader, &options, |_| {
-        Err(tobj::LoadError::OpenFileFailed)
-    })
-    .map_err(|e| match e {
-        tobj::LoadError::FaceVertexOutOfBounds => {
-            ScanError::malformed(F, "a face refers to a vertex that does not exist")
+/// The words of one line (any ASCII whitespace separates them).
+fn words(line: &[u8]) -> impl Iterator<Item = &[u8]> {
+    line.split(|b| b.is_ascii_whitespace())
+        .filter(|w| !w.is_empty())
+}
+
+fn lines(bytes: &[u8]) -> impl Iterator<Item = (usize, &[u8])> {
+    bytes.split(|&b| b == b'\n').enumerate()
+}
+
+fn text(w: &[u8]) -> String {
+    String::from_utf8_lossy(w).into_owned()
+}
+
+/// What a first pass over the file finds, before anything is allocated.
+#[derive(Debug, Default)]
+struct Counts {
+    /// `v`, `vt`, `vn` statements.
+    elements: [u64; 3],
+    /// Every `v` has colours (`v x y z r g b`).
+    colors: bool,
+    triangles: u64,
+}
+
+fn count(bytes: &[u8], limits: &Limits) -> Result<Counts, ScanError> {
+    let mut counts = Counts {
+        colors: true,
+        ..Counts::default()
+    };
+    for (_, line) in lines(bytes) {
+        let mut w = words(line);
+        match w.next() {
+            Some(b"v") => {
+                counts.elements[0] += 1;
+                if counts.elements[0] > limits.max_points as u64 {
+                    return Err(ScanError::TooLarge {
+                        format: F,
+                        what: "vertices",
+                        count: counts.elements[0],
+                        limit: limits.max_points as u64,
+                    });
+                }
+                counts.colors &= w.count() >= 6;
+            }
+            Some(b"vt") => counts.elements[1] += 1,
+            Some(b"vn") => counts.elements[2] += 1,
+            Some(b"f") => {
+                // A polygon of n corners becomes n - 2 triangles (fan triangulation).
+                counts.triangles += (w.count() as u64).saturating_sub(2);
+                if counts.triangles > limits.max_faces as u64 {
+                    return Err(ScanError::TooLarge {
+                        format: F,
+                        what: "triangles (after splitting polygons)",
+                        count: counts.triangles,
+                        limit: limits.max_faces as u64,
+                    });
+                }
+            }
+            _ => {}
         }
-        other => ScanError::malformed(F, format!("{other} (the file is not valid OBJ)")),
-    })?;
+    }
+    counts.colors &= counts.elements[0] > 0;
+    Ok(counts)
+}
+
+/// Read an OBJ in three passes over the text: count (and check the counts against the
+/// limits and the memory budget), read `v` and `vn`, read the faces. Faces are
+/// fan-triangulated as they are read; nothing grows past what the first pass counted.
+pub(crate) fn read(bytes: &[u8], limits: &Limits) -> Result<RawScan, ScanError> {
+    let counts = count(bytes, limits)?;
+    let [nv, _, nn] = counts.elements;
+    let mesh = counts.triangles > 0;
+    let normals_wanted = if mesh { nn > 0 } else { nn == nv && nn > 0 };
+    // Scratch: the `vn` list of a mesh (scattered onto vertices) and a vertex renumbering.
+    let scratch = if mesh { nn * 12 + nv * 4 } else { 0 };
+    Budget::new(F, bytes.len(), limits).check_scan(
+        nv,
+        normals_wanted,
+        counts.colors,
+        counts.triangles,
+        scratch,
+    )?;
+    let (points, colors, vn) = read_vertices(bytes, &counts, normals_wanted)?;
     let mut raw = RawScan {
+        points,
         encoding: Some(Encoding::Ascii),
         ..RawScan::default()
     };
-    let all_normals = !models.is_empty() && models.iter().all(|m| !m.mesh.normals.is_empty());
-    let all_colors = !models.is_empty()
-        && models.iter().all(|m| {
-            !m.mesh.vertex_color.is_empty() && m.mesh.vertex_color.len() == m.mesh.positions.len()
-        });
-    let mut normals = Vec::new();
-    let mut colors = Vec::new();
-    for model in &models {
-        let mesh = &model.mesh;
-        let offset = raw.points.len();
-        let count = mesh.positions.len() / 3;
-        if offset + count > limits.max_points {
-            return Err(ScanError::TooLarge {
-                format: F,
-                what: "vertices",
-                count: (offset + count) as u64,
-                limit: limits.max_points as u64,
-            });
-        }
-        raw.points.extend(
-            mesh.positions
-                .chunks_exact(3)
-                .map(|c| Point3::new(c[0], c[1], c[2])),
-        );
-        for (face, t) in mesh.indices.chunks_exact(3).enumerate() {
-            if let Some(&bad) = t.iter().find(|&&i| i as usize >= count) {
-                return Err(ScanError::IndexOutOfRange {
-                    format: F,
-                    face: (raw.triangles.len() + face) as u64,
-                    index: bad as i64 + 1,
-                    vertices: count as u64,
-                });
-            }
-        }
-        raw.triangles.extend(mesh.indices.chunks_exact(3).map(|t| {
-            [
-                t[0] + offset as u32,
-                t[1] + offset as u32,
-                t[2] + offset as u32,
-            ]
-        }));
-        if raw.triangles.len() > limits.max_faces {
-            return Err(ScanError::TooLarge {
-                format: F,
-                what: "triangles",
-                count: raw.triangles.len() as u64,
-                limit: limits.max_faces as u64,
-            });
-        }
-        if all_normals {
-            // OBJ indexes normals separately from positions; scatter them onto vertices.
-            let mut per_vertex = vec![Vector3::zeros(); count];
-            let idx: &[u32] = if mesh.normal_indices.is_empty() {
-                &mesh.indices
-            } else {
-                &mesh.normal_indices
-            };
-            for (&v, &n) in mesh.indices.iter().zip(idx) {
-                let n = n as usize * 3;
-                if let (Some(slot), Some(c)) =
-                    (per_vertex.get_mut(v as usize), mesh.normals.get(n..n + 3))
-                {
-                    *slot = Vector3::new(c[0], c[1], c[2]);
-                }
-            }
-            normals.extend(per_vertex);
-        }
-        if all_colors {
-            colors.extend(
-                mesh.vertex_color
-                    .chunks_exact(3)
-                    .map(|c| [unit_to_byte(c[0]), unit_to_byte(c[1]), unit_to_byte(c[2])]),
-            );
-        }
-    }
-    if all_normals {
-        raw.normals = Some(normals);
-    }
-    if all_colors {
+    if counts.colors {
         raw.colors = Some(colors);
     }
-    if raw.triangles.is_empty() {
-        // A point cloud saved as OBJ: vertices without faces, which tobj drops.
-        return read_vertices_only(bytes);
+    if !mesh {
+        // A point cloud saved as OBJ: vertices (and their normals, in order) only.
+        if normals_wanted {
+            raw.normals = Some(vn);
+        }
+        return Ok(raw);
     }
+    let mut normals = normals_wanted.then(|| vec![Vector3::zeros(); nv as usize]);
+    raw.triangles = read_faces(bytes, &counts, &vn, normals.as_deref_mut())?;
+    drop(vn);
+    raw.normals = normals;
+    drop_unreferenced(&mut raw);
     Ok(raw)
 }
 
-/// `v x y z [r g b]` and `vn x y z` lines of a face-less OBJ.
-fn read_vertices_only(bytes: &[u8]) -> Result<RawScan, ScanError> {
-    let text = std::str::from_utf8(bytes).map_err(|e| {
-        ScanError::malformed(
-            F,
-            format!(
-                "not UTF-8 text (invalid byte at offset {})",
-                e.valid_up_to()
-            ),
-        )
-    })?;
-    let mut raw = RawScan {
-        encoding: Some(Encoding::Ascii),
-        ..RawScan::default()
-    };
-    let mut normals = Vec::new();
-    let mut colors = Vec::new();
-    for (line_no, line) in text.lines().enumerate() {
-        let mut words = line.split_whitespace();
-        let kind = words.next();
-        if kind != Some("v") && kind != Some("vn") {
-            continue;
-        }
-        let values: Result<Vec<f32>, _> = words.map(str::parse::<f32>).collect();
-        let values = values.map_err(|_| {
+fn number(w: &[u8], line_no: usize, line: &[u8]) -> Result<f32, ScanError> {
+    std::str::from_utf8(w)
+        .ok()
+        .and_then(|t| t.parse::<f32>().ok())
+        .ok_or_else(|| {
             ScanError::malformed(
                 F,
                 format!(
-                    "line {}: '{line}' has a value that is not a number",
-                    line_no + 1
+                    "line {}: '{}' has a value that is not a number",
+                    line_no + 1,
+                    text(line.trim_ascii())
                 ),
             )
-        })?;
-        if values.len() < 3 {
+        })
+}
+
+/// `v` positions (and colours), and the `vn` list.
+#[allow(clippy::type_complexity)]
+fn read_vertices(
+    bytes: &[u8],
+    counts: &Counts,
+    normals_wanted: bool,
+) -> Result<(Vec<Point3<f32>>, Vec<[u8; 3]>, Vec<Vector3<f32>>), ScanError> {
+    let [nv, _, nn] = counts.elements;
+    let mut points = Vec::with_capacity(nv as usize);
+    let mut colors = Vec::with_capacity(if counts.colors { nv as usize } else { 0 });
+    let mut vn = Vec::with_capacity(if normals_wanted { nn as usize } else { 0 });
+    let mut values = [0f32; 6];
+    for (line_no, line) in lines(bytes) {
+        let mut w = words(line);
+        let kind = w.next();
+        let is_v = kind == Some(b"v");
+        if !is_v && !(kind == Some(b"vn") && normals_wanted) {
+            continue;
+        }
+        let mut k = 0;
+        for word in w {
+            let v = number(word, line_no, line)?;
+            if k < values.len() {
+                values[k] = v;
+            }
+            k += 1;
+        }
+        if k < 3 {
             return Err(ScanError::malformed(
                 F,
-                format!("line {}: '{line}' needs 3 coordinates", line_no + 1),
+                format!(
+                    "line {}: '{}' needs 3 coordinates",
+                    line_no + 1,
+                    text(line.trim_ascii())
+                ),
             ));
         }
-        if kind == Some("v") {
-            raw.points
-                .push(Point3::new(values[0], values[1], values[2]));
-            if values.len() >= 6 {
+        if is_v {
+            points.push(Point3::new(values[0], values[1], values[2]));
+            if counts.colors {
                 colors.push([
                     unit_to_byte(values[3]),
                     unit_to_byte(values[4]),
@@ -202,101 +204,160 @@ fn read_vertices_only(bytes: &[u8]) -> Result<RawScan, ScanError> {
                 ]);
             }
         } else {
-            normals.push(Vector3::new(values[0], values[1], values[2]));
+            vn.push(Vector3::new(values[0], values[1], values[2]));
         }
     }
-    if !normals.is_empty() && normals.len() == raw.points.len() {
-        raw.normals = Some(normals);
-    }
-    if !colors.is_empty() && colors.len() == raw.points.len() {
-        raw.colors = Some(colors);
-    }
-    Ok(raw)
+    Ok((points, colors, vn))
 }
 
-/// Triangulated faces, separate position/normal indices, points and lines ignored.
-/// Set field by field: tobj's optional features (if any crate enables them) add fields.
-#[allow(clippy::field_reassign_with_default)]
-fn load_options() -> tobj::LoadOptions {
-    let mut options = tobj::LoadOptions::default();
-    options.triangulate = true;
-    options.single_index = false;
-    options.ignore_points = true;
-    options.ignore_lines = true;
-    options
-}
-
-/// Check every index of every `f`, `l` and `p` statement before tobj sees the file:
-/// tobj multiplies unchecked indices (`vn * 3`), which overflows and panics on a
-/// huge or too-negative index. OBJ indices are 1-based; negative ones count back from
-/// the last element of that kind read so far.
-fn check_indices(bytes: &[u8]) -> Result<(), ScanError> {
-    let text = String::from_utf8_lossy(bytes);
-    let kinds = ["v", "vt", "vn"];
-    let mut total = [0i64; 3];
-    for line in text.lines() {
-        if let Some(k) = line
-            .split_whitespace()
-            .next()
-            .and_then(|w| kinds.iter().position(|&n| n == w))
-        {
-            total[k] += 1;
-        }
-    }
+/// The triangles of every `f` statement, with each corner's `vn` scattered onto its
+/// vertex when `normals` is given. OBJ indices are 1-based; negative ones count back
+/// from the last element of that kind read so far.
+fn read_faces(
+    bytes: &[u8],
+    counts: &Counts,
+    vn: &[Vector3<f32>],
+    mut normals: Option<&mut [Vector3<f32>]>,
+) -> Result<Vec<[u32; 3]>, ScanError> {
+    let total = counts.elements.map(|n| n as i64);
+    let mut triangles = Vec::with_capacity(counts.triangles as usize);
     let mut seen = [0i64; 3];
     let mut face = 0u64;
-    for (line_no, line) in text.lines().enumerate() {
-        let mut words = line.split_whitespace();
-        let Some(word) = words.next() else { continue };
-        if let Some(k) = kinds.iter().position(|&n| n == word) {
-            seen[k] += 1;
+    for (line_no, line) in lines(bytes) {
+        let mut w = words(line);
+        let kind = match w.next() {
+            Some(b"v") => 0,
+            Some(b"vt") => 1,
+            Some(b"vn") => 2,
+            Some(b"f") => 3,
+            _ => continue,
+        };
+        if kind < 3 {
+            seen[kind] += 1;
             continue;
         }
-        if !matches!(word, "f" | "l" | "p") {
+        if words(line).count() < 4 {
+            // `f` with one or two corners is a point or a line, not a face.
             continue;
         }
-        for corner in words {
-            for (k, part) in corner.split('/').take(3).enumerate() {
+        let (mut first, mut prev) = (0u32, 0u32);
+        for (k, corner) in w.enumerate() {
+            let mut vertex = None;
+            let mut normal = None;
+            for (part_kind, part) in corner.split(|&b| b == b'/').take(3).enumerate() {
                 if part.is_empty() {
                     continue;
                 }
-                // Not a number: tobj reports the syntax error itself.
-                let Ok(index) = part.parse::<i64>() else {
-                    continue;
-                };
+                let index = std::str::from_utf8(part)
+                    .ok()
+                    .and_then(|t| t.parse::<i64>().ok())
+                    .ok_or_else(|| {
+                        ScanError::malformed(
+                            F,
+                            format!(
+                                "line {}: '{}' is not a face corner (v, v/vt, v//vn or v/vt/vn)",
+                                line_no + 1,
+                                text(corner)
+                            ),
+                        )
+                    })?;
                 let resolved = if index < 0 {
-                    seen[k] + index + 1
+                    seen[part_kind].saturating_add(index).saturating_add(1)
                 } else {
                     index
                 };
-                if resolved >= 1 && resolved <= total[k] {
-                    continue;
+                if !(resolved >= 1 && resolved <= total[part_kind]) {
+                    return Err(if part_kind == 0 {
+                        ScanError::IndexOutOfRange {
+                            format: F,
+                            face,
+                            index,
+                            vertices: total[0] as u64,
+                        }
+                    } else {
+                        let what = ["vertex", "texture coordinate", "normal"][part_kind];
+                        ScanError::malformed(
+                            F,
+                            format!(
+                                "line {}: 'f' refers to {what} {index}, but the file has {} of them",
+                                line_no + 1,
+                                total[part_kind]
+                            ),
+                        )
+                    });
                 }
-                return Err(if k == 0 && word == "f" {
-                    ScanError::IndexOutOfRange {
-                        format: F,
-                        face,
-                        index,
-                        vertices: total[0] as u64,
-                    }
-                } else {
-                    let what = ["vertex", "texture coordinate", "normal"][k];
-                    ScanError::malformed(
-                        F,
-                        format!(
-                            "line {}: '{word}' refers to {what} {index}, but the file has {} of them",
-                            line_no + 1,
-                            total[k]
-                        ),
-                    )
-                });
+                match part_kind {
+                    0 => vertex = Some((resolved - 1) as u32),
+                    2 => normal = Some((resolved - 1) as usize),
+                    _ => {}
+                }
             }
+            let v = vertex.ok_or_else(|| {
+                ScanError::malformed(
+                    F,
+                    format!(
+                        "line {}: face corner '{}' has no vertex index",
+                        line_no + 1,
+                        text(corner)
+                    ),
+                )
+            })?;
+            if let Some(normals) = normals.as_deref_mut() {
+                // A corner without its own `vn` takes the normal of the same number
+                // when the file has one per vertex.
+                let n = normal.or((vn.len() == normals.len()).then_some(v as usize));
+                if let Some(n) = n.and_then(|n| vn.get(n)) {
+                    normals[v as usize] = *n;
+                }
+            }
+            match k {
+                0 => first = v,
+                1 => {}
+                _ => triangles.push([first, prev, v]),
+            }
+            prev = v;
         }
-        if word == "f" {
-            face += 1;
+        face += 1;
+    }
+    Ok(triangles)
+}
+
+/// Keep only the vertices some triangle uses (as tobj did), renumbering the triangles.
+fn drop_unreferenced(raw: &mut RawScan) {
+    let mut new_index = vec![u32::MAX; raw.points.len()];
+    for t in &raw.triangles {
+        for &v in t {
+            new_index[v as usize] = 0;
         }
     }
-    Ok(())
+    if new_index.iter().all(|&i| i == 0) {
+        return;
+    }
+    let mut next = 0;
+    for slot in &mut new_index {
+        if *slot == 0 {
+            *slot = next;
+            next += 1;
+        }
+    }
+    for t in &mut raw.triangles {
+        *t = t.map(|v| new_index[v as usize]);
+    }
+    let keep = |i: &mut usize| {
+        let k = new_index[*i] != u32::MAX;
+        *i += 1;
+        k
+    };
+    let mut i = 0;
+    raw.points.retain(|_| keep(&mut i));
+    if let Some(ns) = &mut raw.normals {
+        let mut i = 0;
+        ns.retain(|_| keep(&mut i));
+    }
+    if let Some(cs) = &mut raw.colors {
+        let mut i = 0;
+        cs.retain(|_| keep(&mut i));
+    }
 }
 
 fn unit_to_byte(c: f32) -> u8 {
@@ -328,44 +389,4 @@ pub(crate) fn write(scan: &Scan, out: &mut dyn Write) -> std::io::Result<()> {
         }
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn bad_indices_are_located_before_tobj_sees_them() {
-        let e = check_indices(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n");
-        assert!(
-            matches!(
-                e,
-                Err(ScanError::IndexOutOfRange {
-                    face: 0,
-                    index: 9,
-                    vertices: 3,
-                    ..
-                })
-            ),
-            "{e:?}"
-        );
-        let e = check_indices(b"v 0 0 0\nf 1 -2 1\n");
-        assert!(
-            matches!(
-                e,
-                Err(ScanError::IndexOutOfRange {
-                    face: 0,
-                    index: -2,
-                    ..
-                })
-            ),
-            "{e:?}"
-        );
-        // The fuzzer's find: a normal index that made tobj overflow.
-        let e = check_indices(b"v 0 0 0\nvn 0 0 1\nf 1//1 1//-4 1//1\n").unwrap_err();
-        assert!(e.to_string().contains("refers to normal -4"), "{e}");
-        let e = check_indices(b"v 0 0 0\nf 1/4611686018427387904 1 1\n").unwrap_err();
-        assert!(e.to_string().contains("texture coordinate"), "{e}");
-        assert!(check_indices(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf -3 -2 -1\nf 1 2 3\n").is_ok());
-    }
 }

@@ -9,7 +9,7 @@ use std::io::Write;
 use nalgebra::{Point3, Vector3};
 
 use crate::formats::lzf;
-use crate::read::RawScan;
+use crate::read::{Budget, RawScan};
 use crate::{Encoding, Format, Limits, Scan, ScanError};
 
 const F: Format = Format::Pcd;
@@ -308,6 +308,10 @@ pub(crate) fn read(bytes: &[u8], limits: &Limits) -> Result<RawScan, ScanError> 
         encoding: Some(header.data),
         ..RawScan::default()
     };
+    let budget = Budget::new(F, bytes.len(), limits);
+    let (has_normals, has_colors) = (layout.normal.is_some(), layout.rgb.is_some());
+    let check_budget =
+        |scratch: u64| budget.check_scan(header.points, has_normals, has_colors, 0, scratch);
     match header.data {
         Encoding::Ascii => {
             // Each ascii point needs at least 2 bytes per field value.
@@ -319,6 +323,7 @@ pub(crate) fn read(bytes: &[u8], limits: &Limits) -> Result<RawScan, ScanError> 
                     .count();
                 return Err(truncated(lines as u64));
             }
+            check_budget(0)?;
             read_ascii(body, &header, &layout, &mut raw)?;
         }
         Encoding::BinaryLittleEndian => {
@@ -328,6 +333,7 @@ pub(crate) fn read(bytes: &[u8], limits: &Limits) -> Result<RawScan, ScanError> 
             if body.len() < total {
                 return Err(truncated((body.len() / header.point_size.max(1)) as u64));
             }
+            check_budget(0)?;
             decode_rows(&body[..total], n, &header, &layout, &mut raw, |f, i| {
                 i * header.point_size + f.offset
             });
@@ -348,12 +354,10 @@ pub(crate) fn read(bytes: &[u8], limits: &Limits) -> Result<RawScan, ScanError> 
                     ),
                 ));
             }
-            if unpacked_len > limits.max_bytes {
-                return Err(ScanError::FileTooLarge {
-                    bytes: unpacked_len,
-                    limit: limits.max_bytes,
-                });
-            }
+            // The block is unpacked whole (it is column-major) next to the decoded
+            // points: both count against the memory this file may use, so a small file
+            // cannot expand into gigabytes.
+            check_budget(unpacked_len)?;
             let packed = body.get(8..8 + packed_len as usize).ok_or_else(|| {
                 ScanError::truncated(
                     F,
@@ -446,8 +450,8 @@ fn read_ascii(
     let per_line: usize = header.fields.iter().map(|f| f.count).sum();
     let n = header.points as usize;
     let mut points = Vec::with_capacity(n);
-    let mut normals = Vec::new();
-    let mut colors = Vec::new();
+    let mut normals = Vec::with_capacity(if layout.normal.is_some() { n } else { 0 });
+    let mut colors = Vec::with_capacity(if layout.rgb.is_some() { n } else { 0 });
     let mut tokens: Vec<&str> = Vec::with_capacity(per_line);
     let mut lines = text.lines().map(str::trim).filter(|l| !l.is_empty());
     for i in 0..n {

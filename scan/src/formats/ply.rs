@@ -10,7 +10,7 @@ use std::io::Write;
 
 use nalgebra::{Point3, Vector3};
 
-use crate::read::RawScan;
+use crate::read::{Budget, RawScan};
 use crate::{Encoding, Format, Limits, Scan, ScanError};
 
 const F: Format = Format::Ply;
@@ -256,6 +256,7 @@ fn end_of_header(bytes: &[u8]) -> Result<(usize, usize), ScanError> {
 }
 
 /// Where the vertex data we keep sits among an element's properties.
+#[derive(Debug, Clone)]
 struct VertexLayout {
     xyz: [usize; 3],
     normal: Option<[usize; 3]>,
@@ -312,7 +313,9 @@ fn color_byte(value: f64, ty: Scalar) -> u8 {
     }
 }
 
-/// Collects what we keep while rows are decoded, whatever the encoding.
+/// Collects what we keep while rows are decoded, whatever the encoding. A counting
+/// sink only adds up the triangles the face lists will make (the first of two passes,
+/// so that nothing is allocated before the totals are checked).
 struct Sink<'h> {
     raw: RawScan,
     normals: Vec<Vector3<f32>>,
@@ -321,10 +324,20 @@ struct Sink<'h> {
     vertex_element: Option<&'h Element>,
     vertex_count: u64,
     max_faces: usize,
+    counting: bool,
+    /// Triangles of the polygons begun so far.
+    triangle_count: u64,
+    /// The polygon being read: corners seen, its first and previous vertex.
+    corner: u64,
+    first: u32,
+    prev: u32,
 }
 
 impl Sink<'_> {
     fn push_vertex(&mut self, values: &[f64]) {
+        if self.counting {
+            return;
+        }
         let Some(layout) = &self.layout else { return };
         let [x, y, z] = layout.xyz.map(|i| values[i] as f32);
         self.raw.points.push(Point3::new(x, y, z));
@@ -343,37 +356,89 @@ impl Sink<'_> {
         }
     }
 
-    fn push_polygon(&mut self, face: u64, indices: &[f64]) -> Result<(), ScanError> {
-        let mut first = 0u32;
-        let mut prev = 0u32;
-        for (k, &v) in indices.iter().enumerate() {
-            if !(v.fract() == 0.0 && v >= 0.0 && v < self.vertex_count as f64) {
-                return Err(ScanError::IndexOutOfRange {
-                    format: F,
-                    face,
-                    index: if v.is_finite() { v as i64 } else { -1 },
-                    vertices: self.vertex_count,
-                });
-            }
-            let v = v as u32;
-            match k {
-                0 => first = v,
-                1 => {}
-                _ => {
-                    self.raw.triangles.push([first, prev, v]);
-                }
-            }
-            prev = v;
-        }
-        if self.raw.triangles.len() > self.max_faces {
+    /// Start a face of `corners` vertices: the triangles it will make are counted
+    /// against the limit before any of its indices is read.
+    fn begin_polygon(&mut self, corners: u64) -> Result<(), ScanError> {
+        let total = self
+            .triangle_count
+            .saturating_add(corners.saturating_sub(2));
+        if total > self.max_faces as u64 {
             return Err(ScanError::TooLarge {
                 format: F,
                 what: "triangles (after splitting polygons)",
-                count: self.raw.triangles.len() as u64,
+                count: total,
                 limit: self.max_faces as u64,
             });
         }
+        self.triangle_count = total;
+        self.corner = 0;
         Ok(())
+    }
+
+    /// One vertex index of the current face, fan-triangulated as it comes.
+    fn push_corner(&mut self, face: u64, v: f64) -> Result<(), ScanError> {
+        if self.counting {
+            return Ok(());
+        }
+        if !(v.fract() == 0.0 && v >= 0.0 && v < self.vertex_count as f64) {
+            return Err(ScanError::IndexOutOfRange {
+                format: F,
+                face,
+                index: if v.is_finite() { v as i64 } else { -1 },
+                vertices: self.vertex_count,
+            });
+        }
+        let v = v as u32;
+        match self.corner {
+            0 => self.first = v,
+            1 => {}
+            _ => self.raw.triangles.push([self.first, self.prev, v]),
+        }
+        self.prev = v;
+        self.corner += 1;
+        Ok(())
+    }
+}
+
+fn sink<'h>(
+    header: &Header,
+    vertex: Option<&'h Element>,
+    layout: Option<VertexLayout>,
+    limits: &Limits,
+    reserve: Option<(usize, usize)>,
+) -> Sink<'h> {
+    let (points, triangles) = reserve.unwrap_or((0, 0));
+    let with = |keep: bool| if keep { points } else { 0 };
+    Sink {
+        raw: RawScan {
+            points: Vec::with_capacity(points),
+            triangles: Vec::with_capacity(triangles),
+            encoding: Some(header.encoding),
+            ..RawScan::default()
+        },
+        normals: Vec::with_capacity(with(layout.as_ref().is_some_and(|l| l.normal.is_some()))),
+        colors: Vec::with_capacity(with(layout.as_ref().is_some_and(|l| l.color.is_some()))),
+        layout,
+        vertex_element: vertex,
+        vertex_count: vertex.map_or(0, |v| v.count),
+        max_faces: limits.max_faces,
+        counting: reserve.is_none(),
+        triangle_count: 0,
+        corner: 0,
+        first: 0,
+        prev: 0,
+    }
+}
+
+fn decode(body: &[u8], header: &Header, sink: &mut Sink) -> Result<(), ScanError> {
+    match header.encoding {
+        Encoding::Ascii => read_ascii(body, &header.elements, sink),
+        enc => read_binary(
+            body,
+            &header.elements,
+            enc == Encoding::BinaryBigEndian,
+            sink,
+        ),
     }
 }
 
@@ -422,39 +487,26 @@ pub(crate) fn read(bytes: &[u8], limits: &Limits) -> Result<RawScan, ScanError> 
         }
     }
     let layout = vertex.map(VertexLayout::new).transpose()?;
-    let reserve = vertex_count as usize;
-    let mut sink = Sink {
-        raw: RawScan {
-            points: Vec::with_capacity(reserve),
-            encoding: Some(header.encoding),
-            ..RawScan::default()
-        },
-        normals: Vec::with_capacity(if layout.as_ref().is_some_and(|l| l.normal.is_some()) {
-            reserve
-        } else {
-            0
-        }),
-        colors: Vec::with_capacity(if layout.as_ref().is_some_and(|l| l.color.is_some()) {
-            reserve
-        } else {
-            0
-        }),
-        layout,
-        vertex_element: vertex,
-        vertex_count,
-        max_faces: limits.max_faces,
-    };
-    match header.encoding {
-        Encoding::Ascii => read_ascii(body, &header.elements, &mut sink)?,
-        enc => read_binary(
-            body,
-            &header.elements,
-            enc == Encoding::BinaryBigEndian,
-            &mut sink,
-        )?,
+    let has_normals = layout.as_ref().is_some_and(|l| l.normal.is_some());
+    let has_colors = layout.as_ref().is_some_and(|l| l.color.is_some());
+    // A polygon of n corners makes n - 2 triangles from as few as n bytes: count them
+    // all (and check the limits) in a first pass that allocates nothing.
+    let mut triangles = 0;
+    if face.is_some_and(|f| f.count > 0 && index_list(f).is_some()) {
+        let mut counter = sink(&header, vertex, layout.clone(), limits, None);
+        decode(body, &header, &mut counter)?;
+        triangles = counter.triangle_count;
     }
-    let has_normals = sink.layout.as_ref().is_some_and(|l| l.normal.is_some());
-    let has_colors = sink.layout.as_ref().is_some_and(|l| l.color.is_some());
+    Budget::new(F, bytes.len(), limits).check_scan(
+        vertex_count,
+        has_normals,
+        has_colors,
+        triangles,
+        0,
+    )?;
+    let reserve = (vertex_count as usize, triangles as usize);
+    let mut sink = sink(&header, vertex, layout, limits, Some(reserve));
+    decode(body, &header, &mut sink)?;
     let mut raw = sink.raw;
     if has_normals {
         raw.normals = Some(sink.normals);
@@ -486,7 +538,6 @@ fn read_ascii(body: &[u8], elements: &[Element], sink: &mut Sink) -> Result<(), 
     })?;
     let mut tokens = text.split_ascii_whitespace();
     let mut values = Vec::new();
-    let mut list = Vec::new();
     for e in elements {
         let is_vertex = e.name == "vertex";
         let is_face = e.name == "face";
@@ -494,31 +545,33 @@ fn read_ascii(body: &[u8], elements: &[Element], sink: &mut Sink) -> Result<(), 
         if e.props.is_empty() {
             continue;
         }
+        // A counting pass parses only list lengths; values are parsed once, when kept.
+        let parse_values = !sink.counting;
         for row in 0..e.count {
             values.clear();
+            let mut next = |parse: bool| -> Result<f64, ScanError> {
+                let tok = tokens.next().ok_or_else(|| {
+                    ScanError::truncated(
+                        F,
+                        format!(
+                            "the header says {} {} but the file ends after {row}",
+                            e.count,
+                            e.noun()
+                        ),
+                    )
+                })?;
+                if !parse {
+                    return Ok(0.0);
+                }
+                tok.parse::<f64>().map_err(|_| {
+                    ScanError::malformed(F, format!("{} {row}: '{tok}' is not a number", e.name))
+                })
+            };
             for (pi, p) in e.props.iter().enumerate() {
-                let mut next = || -> Result<f64, ScanError> {
-                    let tok = tokens.next().ok_or_else(|| {
-                        ScanError::truncated(
-                            F,
-                            format!(
-                                "the header says {} {} but the file ends after {row}",
-                                e.count,
-                                e.noun()
-                            ),
-                        )
-                    })?;
-                    tok.parse::<f64>().map_err(|_| {
-                        ScanError::malformed(
-                            F,
-                            format!("{} {row}: '{tok}' is not a number", e.name),
-                        )
-                    })
-                };
                 match p.kind {
-                    Kind::Scalar(_) => values.push(next()?),
+                    Kind::Scalar(_) => values.push(next(parse_values)?),
                     Kind::List { .. } => {
-                        let n = next()?;
+                        let n = next(true)?;
                         if !(n.fract() == 0.0 && n >= 0.0) {
                             return Err(ScanError::malformed(
                                 F,
@@ -528,12 +581,15 @@ fn read_ascii(body: &[u8], elements: &[Element], sink: &mut Sink) -> Result<(), 
                                 ),
                             ));
                         }
-                        list.clear();
-                        for _ in 0..n as u64 {
-                            list.push(next()?);
+                        let is_index = Some(pi) == indices;
+                        if is_index {
+                            sink.begin_polygon(n as u64)?;
                         }
-                        if Some(pi) == indices {
-                            sink.push_polygon(row, &list)?;
+                        for _ in 0..n as u64 {
+                            let v = next(parse_values)?;
+                            if is_index {
+                                sink.push_corner(row, v)?;
+                            }
                         }
                         values.push(0.0);
                     }
@@ -555,7 +611,6 @@ fn read_binary(
 ) -> Result<(), ScanError> {
     let mut pos = 0usize;
     let mut values = Vec::new();
-    let mut list = Vec::new();
     for e in elements {
         let is_vertex = e.name == "vertex";
         let is_face = e.name == "face";
@@ -578,7 +633,7 @@ fn read_binary(
             if body.len() - pos < total {
                 return Err(truncated(((body.len() - pos) / stride.max(1)) as u64));
             }
-            if is_vertex {
+            if is_vertex && !sink.counting {
                 let offsets: Vec<(usize, Scalar)> = e
                     .props
                     .iter()
@@ -631,11 +686,12 @@ fn read_binary(
                             .ok_or_else(|| truncated(row))?;
                         pos += len;
                         if Some(pi) == indices {
-                            list.clear();
-                            list.extend(
-                                items.chunks_exact(item.size()).map(|b| item.decode(b, big)),
-                            );
-                            sink.push_polygon(row, &list)?;
+                            sink.begin_polygon(n as u64)?;
+                            if !sink.counting {
+                                for b in items.chunks_exact(item.size()) {
+                                    sink.push_corner(row, item.decode(b, big))?;
+                                }
+                            }
                         }
                         values.push(0.0);
                     }

@@ -1,13 +1,14 @@
-//! STL, ascii and binary, read and written with `stl_io`. capgrasp decides between ascii
-//! and binary itself: many binary exporters start their 80-byte header with "solid",
-//! which `stl_io` would take for ascii; and the triangle count of a binary file is
-//! checked against the file size before `stl_io` sees it.
+//! STL, ascii and binary: read by hand, binary written with `stl_io`. capgrasp decides
+//! between ascii and binary itself: many binary exporters start their 80-byte header
+//! with "solid". Triangle counts are checked against the file size and the memory
+//! budget before anything is allocated, and corners are merged into shared vertices by
+//! sorting (`stl_io`'s hash map took about five times the file size).
 
-use std::io::{Read, Seek, SeekFrom, Write};
+use std::io::Write;
 
 use nalgebra::Point3;
 
-use crate::read::RawScan;
+use crate::read::{Budget, RawScan};
 use crate::{Encoding, Format, Limits, Scan, ScanError};
 
 const F: Format = Format::Stl;
@@ -70,14 +71,68 @@ fn read_binary(bytes: &[u8], limits: &Limits) -> Result<RawScan, ScanError> {
     if count == 0 {
         return Err(ScanError::NoPoints { format: F });
     }
-    let mut source = BinaryView::new(&bytes[..HEADER + count as usize * TRIANGLE]);
-    let mesh = stl_io::read_stl(&mut source).map_err(|e| ScanError::malformed(F, e.to_string()))?;
-    to_raw(mesh, Encoding::BinaryLittleEndian, limits)
+    Budget::new(F, bytes.len(), limits).check(count * MERGE_BYTES_PER_TRIANGLE, || {
+        format!("{count} triangles while their vertices are merged")
+    })?;
+    let data = &bytes[HEADER..HEADER + count as usize * TRIANGLE];
+    // Each 50-byte record: normal, three vertices (f32 LE), attribute bytes.
+    let corner = |c: usize| {
+        let at = (c / 3) * TRIANGLE + 12 + (c % 3) * 12;
+        let f = |k: usize| {
+            let o = at + 4 * k;
+            f32::from_le_bytes([data[o], data[o + 1], data[o + 2], data[o + 3]])
+        };
+        [f(0), f(1), f(2)]
+    };
+    merge(
+        count as usize * 3,
+        corner,
+        Encoding::BinaryLittleEndian,
+        limits,
+    )
 }
 
+/// Bytes per triangle while corners are merged into shared vertices: a sort key per
+/// corner (16 bytes) and its vertex index (4 bytes).
+const MERGE_BYTES_PER_TRIANGLE: u64 = 3 * (16 + 4);
+
+/// The 21 words of an ascii facet; `None` marks a number.
+const FACET: [Option<&str>; 21] = [
+    Some("facet"),
+    Some("normal"),
+    None,
+    None,
+    None,
+    Some("outer"),
+    Some("loop"),
+    Some("vertex"),
+    None,
+    None,
+    None,
+    Some("vertex"),
+    None,
+    None,
+    None,
+    Some("vertex"),
+    None,
+    None,
+    None,
+    Some("endloop"),
+    Some("endfacet"),
+];
+
 fn read_ascii(bytes: &[u8], limits: &Limits) -> Result<RawScan, ScanError> {
-    // Each ascii facet takes at least ~60 bytes; a cheap bound before parsing.
-    let facets = memchr_count(bytes, b"endfacet");
+    let text = std::str::from_utf8(bytes).map_err(|e| {
+        ScanError::malformed(
+            F,
+            format!(
+                "an ascii STL is text, but byte {} is not UTF-8",
+                e.valid_up_to()
+            ),
+        )
+    })?;
+    // Every facet ends with the word "endfacet": a bound before anything is reserved.
+    let facets = count_words(bytes, b"endfacet");
     if facets > limits.max_faces as u64 {
         return Err(ScanError::TooLarge {
             format: F,
@@ -86,117 +141,135 @@ fn read_ascii(bytes: &[u8], limits: &Limits) -> Result<RawScan, ScanError> {
             limit: limits.max_faces as u64,
         });
     }
-    // stl_io wants "solid " with a space; tolerate "solid\n" and leading blanks.
-    let start = bytes
-        .iter()
-        .position(|b| !b.is_ascii_whitespace())
-        .unwrap_or(0);
-    let body = &bytes[start..];
-    let mesh = if body.starts_with(b"solid ") {
-        stl_io::read_stl(&mut std::io::Cursor::new(body))
-    } else {
-        let mut fixed = b"solid ".to_vec();
-        fixed.extend_from_slice(&body[5..]);
-        stl_io::read_stl(&mut std::io::Cursor::new(fixed))
-    }
-    .map_err(|e| match e.kind() {
-        std::io::ErrorKind::UnexpectedEof => {
-            ScanError::truncated(F, format!("{e} (the ascii STL ends inside a facet)"))
+    Budget::new(F, bytes.len(), limits)
+        .check(facets.saturating_mul(MERGE_BYTES_PER_TRIANGLE + 36), || {
+            format!("{facets} facets while their vertices are merged")
+        })?;
+    let mut corners: Vec<[f32; 3]> = Vec::with_capacity(facets as usize * 3);
+    let mut at = 0;
+    let mut facet = [[0f32; 3]; 3];
+    let mut coord = 0;
+    for (line_no, line) in text.lines().enumerate() {
+        let mut words = line.split_ascii_whitespace().peekable();
+        // `solid NAME` and `endsolid NAME` lines: the name is free text.
+        if let Some(w) = words.peek()
+            && (starts_with_ignore_case(w, "solid") || w.eq_ignore_ascii_case("endsolid"))
+        {
+            if at != 0 {
+                return Err(ScanError::malformed(
+                    F,
+                    format!("line {}: '{w}' inside a facet", line_no + 1),
+                ));
+            }
+            continue;
         }
-        _ => ScanError::malformed(F, e.to_string()),
-    })?;
-    to_raw(mesh, Encoding::Ascii, limits)
+        for w in words {
+            match FACET[at] {
+                Some(expected) if w.eq_ignore_ascii_case(expected) => {}
+                Some(expected) => {
+                    return Err(ScanError::malformed(
+                        F,
+                        format!("line {}: expected '{expected}', found '{w}'", line_no + 1),
+                    ));
+                }
+                None => {
+                    let v = w.parse::<f32>().map_err(|_| {
+                        ScanError::malformed(
+                            F,
+                            format!("line {}: '{w}' is not a number", line_no + 1),
+                        )
+                    })?;
+                    // Words 8.. are the vertices; 2..5 the (ignored) normal.
+                    if at >= 8 {
+                        facet[coord / 3][coord % 3] = v;
+                        coord += 1;
+                    }
+                }
+            }
+            if at + 1 == FACET.len() {
+                // A whole facet, counted among the "endfacet" words reserved for.
+                corners.extend_from_slice(&facet);
+                coord = 0;
+            }
+            at = (at + 1) % FACET.len();
+        }
+    }
+    if at != 0 {
+        return Err(ScanError::truncated(
+            F,
+            format!(
+                "the ascii STL ends inside facet {} (after '{}')",
+                corners.len() / 3 + 1,
+                FACET[at - 1].unwrap_or("a number")
+            ),
+        ));
+    }
+    merge(corners.len(), |c| corners[c], Encoding::Ascii, limits)
 }
 
-fn memchr_count(hay: &[u8], needle: &[u8]) -> u64 {
-    hay.windows(needle.len()).filter(|w| *w == needle).count() as u64
+fn starts_with_ignore_case(word: &str, prefix: &str) -> bool {
+    word.len() >= prefix.len()
+        && word.as_bytes()[..prefix.len()].eq_ignore_ascii_case(prefix.as_bytes())
 }
 
-fn to_raw(
-    mesh: stl_io::IndexedMesh,
+fn count_words(hay: &[u8], needle: &[u8]) -> u64 {
+    hay.windows(needle.len())
+        .filter(|w| w.eq_ignore_ascii_case(needle))
+        .count() as u64
+}
+
+/// Turn `n` triangle corners (three per triangle, in order) into shared vertices and
+/// indexed triangles. Corners with bit-identical coordinates become one vertex;
+/// vertices keep the order of their first corner. Sorting keys instead of hashing
+/// keeps the working memory at 20 bytes per corner.
+fn merge(
+    n: usize,
+    corner: impl Fn(usize) -> [f32; 3],
     encoding: Encoding,
     limits: &Limits,
 ) -> Result<RawScan, ScanError> {
-    if mesh.vertices.len() > limits.max_points {
+    let mut keys: Vec<([u32; 3], u32)> = (0..n)
+        .map(|c| (corner(c).map(f32::to_bits), c as u32))
+        .collect();
+    keys.sort_unstable();
+    // Each corner's representative: the first corner with the same coordinates.
+    let mut index = vec![0u32; n];
+    let mut distinct = 0usize;
+    for group in keys.chunk_by(|a, b| a.0 == b.0) {
+        distinct += 1;
+        let first = group[0].1;
+        for &(_, c) in group {
+            index[c as usize] = first;
+        }
+    }
+    drop(keys);
+    if distinct > limits.max_points {
         return Err(ScanError::TooLarge {
             format: F,
             what: "distinct vertices",
-            count: mesh.vertices.len() as u64,
+            count: distinct as u64,
             limit: limits.max_points as u64,
         });
     }
+    let mut points = Vec::with_capacity(distinct);
+    for c in 0..n {
+        let first = index[c] as usize;
+        if first == c {
+            index[c] = points.len() as u32;
+            let [x, y, z] = corner(c);
+            points.push(Point3::new(x, y, z));
+        } else {
+            // `first` < c was numbered already.
+            index[c] = index[first];
+        }
+    }
     Ok(RawScan {
-        points: mesh
-            .vertices
-            .iter()
-            .map(|v| Point3::new(v[0], v[1], v[2]))
-            .collect(),
+        points,
         normals: None,
         colors: None,
-        triangles: mesh
-            .faces
-            .iter()
-            .map(|f| f.vertices.map(|i| i as u32))
-            .collect(),
+        triangles: index.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect(),
         encoding: Some(encoding),
     })
-}
-
-/// A binary STL as `Read + Seek`, with the header's first bytes blanked so `stl_io`'s
-/// "solid" probe cannot mistake it for ascii. The header is free text in binary STL.
-struct BinaryView<'a> {
-    header: [u8; HEADER],
-    bytes: &'a [u8],
-    pos: u64,
-}
-
-impl<'a> BinaryView<'a> {
-    fn new(bytes: &'a [u8]) -> Self {
-        let mut header = [0u8; HEADER];
-        header.copy_from_slice(&bytes[..HEADER]);
-        header[..5].copy_from_slice(b"BINRY");
-        Self {
-            header,
-            bytes,
-            pos: 0,
-        }
-    }
-}
-
-impl Read for BinaryView<'_> {
-    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-        let pos = self.pos as usize;
-        let src: &[u8] = if pos < HEADER {
-            &self.header[pos..]
-        } else if pos < self.bytes.len() {
-            &self.bytes[pos..]
-        } else {
-            &[]
-        };
-        let n = src.len().min(buf.len());
-        buf[..n].copy_from_slice(&src[..n]);
-        self.pos += n as u64;
-        Ok(n)
-    }
-}
-
-impl Seek for BinaryView<'_> {
-    fn seek(&mut self, to: SeekFrom) -> std::io::Result<u64> {
-        let len = self.bytes.len() as i128;
-        let target = match to {
-            SeekFrom::Start(p) => p as i128,
-            SeekFrom::End(d) => len + d as i128,
-            SeekFrom::Current(d) => self.pos as i128 + d as i128,
-        };
-        if target < 0 {
-            return Err(std::io::Error::new(
-                std::io::ErrorKind::InvalidInput,
-                "seek before start",
-            ));
-        }
-        self.pos = target as u64;
-        Ok(self.pos)
-    }
 }
 
 fn triangles(scan: &Scan) -> impl ExactSizeIterator<Item = stl_io::Triangle> + '_ {

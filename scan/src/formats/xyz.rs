@@ -7,7 +7,7 @@ use std::io::Write;
 
 use nalgebra::{Point3, Vector3};
 
-use crate::read::RawScan;
+use crate::read::{Budget, RawScan};
 use crate::{Encoding, Format, Limits, Scan, ScanError};
 
 const F: Format = Format::Xyz;
@@ -128,8 +128,13 @@ pub(crate) fn read(bytes: &[u8], limits: &Limits) -> Result<RawScan, ScanError> 
         )
     })?;
     let line_count = bytes.iter().filter(|&&b| b == b'\n').count() + 1;
+    // A point's line takes at least 6 bytes ("0 0 0" and a line break): a bound on the
+    // points that is reserved once, so the vectors never grow.
+    let most_points = line_count.min((bytes.len() + 1) / 6).min(limits.max_points);
+    let budget = Budget::new(F, bytes.len(), limits);
+    budget.check_scan(most_points as u64, false, false, 0, 0)?;
     let mut raw = RawScan {
-        points: Vec::with_capacity(line_count.min(limits.max_points)),
+        points: Vec::with_capacity(most_points),
         encoding: Some(Encoding::Ascii),
         ..RawScan::default()
     };
@@ -172,6 +177,22 @@ pub(crate) fn read(bytes: &[u8], limits: &Limits) -> Result<RawScan, ScanError> 
                 F,
                 format!("line {}: '{tok}' is not a number", line_no + 1),
             ));
+        }
+        if raw.points.is_empty() && normals.capacity() == 0 && colors.capacity() == 0 {
+            let cols = *columns.get_or_insert_with(|| columns_from_values(&values));
+            budget.check_scan(
+                most_points as u64,
+                cols.normal.is_some(),
+                cols.color.is_some(),
+                0,
+                0,
+            )?;
+            if cols.normal.is_some() {
+                normals.reserve_exact(most_points);
+            }
+            if cols.color.is_some() {
+                colors.reserve_exact(most_points);
+            }
         }
         let cols = *columns.get_or_insert_with(|| columns_from_values(&values));
         if values.len() < 3 || values.len() != cols.count {
