@@ -44,6 +44,11 @@ pub struct Config {
     pub seed_demo: bool,
     /// How long shutdown waits for in-flight requests and running jobs.
     pub shutdown_grace: Duration,
+    /// Uploads parsed at once (each holds its file and decoded scan in memory, up to
+    /// about 4x the upload limit); more wait for a slot.
+    pub max_concurrent_parses: usize,
+    /// How long an upload waits for a parse slot before it gets 503 with Retry-After.
+    pub parse_wait: Duration,
 }
 
 impl Config {
@@ -61,6 +66,10 @@ impl Config {
             admin_token: None,
             seed_demo: true,
             shutdown_grace: Duration::from_secs(30),
+            max_concurrent_parses: std::thread::available_parallelism()
+                .map_or(1, |n| n.get())
+                .clamp(1, 4),
+            parse_wait: Duration::from_secs(30),
         }
     }
 
@@ -81,6 +90,8 @@ pub struct AppState {
     /// Flips to true when the server begins to stop; long-lived responses (SSE) end.
     pub stopping: watch::Receiver<bool>,
     stop: Arc<watch::Sender<bool>>,
+    /// Parse slots, `config.max_concurrent_parses` of them.
+    pub parses: Arc<tokio::sync::Semaphore>,
 }
 
 impl AppState {
@@ -110,7 +121,11 @@ pub async fn open_state(config: Config) -> anyhow::Result<AppState> {
         QueueConfig::default(),
     );
     let (stop, stopping) = watch::channel(false);
+    let parses = Arc::new(tokio::sync::Semaphore::new(
+        config.max_concurrent_parses.max(1),
+    ));
     Ok(AppState {
+        parses,
         db,
         blobs,
         queue,

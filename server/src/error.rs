@@ -26,6 +26,8 @@ pub struct ApiError {
     pub slug: &'static str,
     pub title: String,
     pub detail: String,
+    /// Seconds for a `Retry-After` header (on 503 and 429).
+    pub retry_after: Option<u64>,
 }
 
 pub type ApiResult<T> = Result<T, ApiError>;
@@ -42,6 +44,20 @@ impl ApiError {
             slug,
             title: title.into(),
             detail: detail.into(),
+            retry_after: None,
+        }
+    }
+
+    /// 503: the server is at capacity; try again after `retry_after_secs`.
+    pub fn busy(detail: impl Into<String>, retry_after_secs: u64) -> Self {
+        Self {
+            retry_after: Some(retry_after_secs.max(1)),
+            ..Self::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "busy",
+                "The server is busy",
+                detail,
+            )
         }
     }
 
@@ -133,6 +149,10 @@ impl IntoResponse for ApiError {
             header::CONTENT_TYPE,
             HeaderValue::from_static("application/problem+json"),
         );
+        if let Some(secs) = self.retry_after {
+            res.headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from(secs));
+        }
         if self.status == StatusCode::UNAUTHORIZED {
             res.headers_mut().insert(
                 header::WWW_AUTHENTICATE,
@@ -160,6 +180,9 @@ impl From<ScanError> for ApiError {
         match e {
             ScanError::FileTooLarge { limit, .. } => Self::too_large(limit),
             ScanError::Io { .. } | ScanError::Write { .. } => Self::internal(e),
+            ScanError::InvalidScale(_) | ScanError::ScaleOverflow { .. } => {
+                Self::unprocessable(e.to_string())
+            }
             e => Self::new(
                 StatusCode::UNPROCESSABLE_ENTITY,
                 "malformed-scan",

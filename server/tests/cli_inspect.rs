@@ -110,3 +110,52 @@ fn inspect_rejects_a_missing_file_and_a_bad_scale() {
         assert!(!out.stderr.is_empty());
     }
 }
+
+#[test]
+fn a_scale_that_overflows_the_coordinates_or_is_not_positive_exits_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("ten.xyz");
+    std::fs::write(&file, "0 0 0\n10 0 0\n0 10 0\n").unwrap();
+    let file = file.to_str().unwrap();
+    for (scale, says) in [
+        ("1e38", "infinite"),
+        ("1e300", "invalid scale"),
+        ("0", "invalid scale"),
+        ("-0.5", "invalid scale"),
+        ("NaN", "invalid scale"),
+    ] {
+        let out = Command::new(BIN)
+            .args(["inspect", file, &format!("--scale={scale}")])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{scale}: {stderr}");
+        assert!(out.stdout.is_empty(), "{scale}");
+        assert!(stderr.contains(says), "{scale}: {stderr}");
+    }
+    let out = Command::new(BIN)
+        .args(["--json", "inspect", file, "--scale=1e30"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn sample_refuses_half_angles_outside_0_to_180() {
+    for alpha in ["0", "-5", "200", "NaN"] {
+        let out = Command::new(BIN)
+            .args([
+                "sample",
+                "--object",
+                &format!("{DATA}/objects/random/000.obj"),
+                "--axis",
+                "0,0,1",
+                &format!("--alpha={alpha}"),
+            ])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{alpha}: {stderr}");
+        assert!(stderr.contains("half-angle"), "{alpha}: {stderr}");
+    }
+}

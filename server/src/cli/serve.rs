@@ -23,6 +23,12 @@ pub struct Args {
     /// Largest accepted upload, in MiB.
     #[arg(long, default_value_t = 256)]
     pub max_upload_mib: u64,
+    /// Uploads parsed at once (default: one per core, at most 4); more wait for a slot.
+    #[arg(long)]
+    pub max_parses: Option<usize>,
+    /// Seconds an upload waits for a parse slot before it gets 503 with Retry-After.
+    #[arg(long, default_value_t = 30)]
+    pub parse_wait_secs: u64,
     /// The built frontend to serve at `/`.
     #[arg(long, default_value = "frontend/dist")]
     pub frontend: PathBuf,
@@ -52,6 +58,13 @@ pub fn run(args: Args) -> Result<Report, CliError> {
         config.workers = w;
     }
     config.max_upload_bytes = args.max_upload_mib * 1024 * 1024;
+    if let Some(p) = args.max_parses {
+        if p == 0 {
+            return Err(CliError::bad_input("--max-parses must be at least 1"));
+        }
+        config.max_concurrent_parses = p;
+    }
+    config.parse_wait = std::time::Duration::from_secs(args.parse_wait_secs);
     config.frontend_dir = Some(args.frontend);
     config.secure_cookies = args.secure_cookies || !args.bind.ip().is_loopback();
     config.seed_demo = !args.no_demo;

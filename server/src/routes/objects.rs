@@ -9,7 +9,7 @@ use axum::extract::{Multipart, State};
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
-use capgrasp_scan::{Limits, ReadOptions, Scan};
+use capgrasp_scan::{Limits, ReadOptions, Scan, ScanError};
 use capgrasp_store::blobs::BlobWriter;
 use capgrasp_store::objects::{self, BoundingBox, NewObject, Object, ObjectFilter};
 use capgrasp_store::{Page, Role};
@@ -99,6 +99,10 @@ pub async fn upload(
                 let value: f64 = text.trim().parse().map_err(|_| {
                     ApiError::unprocessable(format!("scale {text:?} is not a number"))
                 })?;
+                // The same range the reader enforces, before the file is parsed.
+                if !(value >= f32::MIN_POSITIVE as f64 && value <= f32::MAX as f64) {
+                    return Err(ScanError::InvalidScale(value).into());
+                }
                 scale = Some(value);
             }
             "project" | "project_id" => {
@@ -139,8 +143,9 @@ pub async fn upload(
     Ok((StatusCode::CREATED, Json(object)))
 }
 
-/// Parse a fully written upload, then make its blob durable and record the object.
-/// A file that does not parse never becomes a blob or a row.
+/// Parse a fully written upload (from its temp file, in a parse slot), then make its
+/// blob durable and record the object. A file that does not parse never becomes a blob
+/// or a row. With every slot taken for `config.parse_wait`, the upload gets 503.
 pub async fn ingest(
     state: &AppState,
     mut writer: BlobWriter,
@@ -162,9 +167,23 @@ pub async fn ingest(
         ..ReadOptions::default()
     };
     let hint = file_name.to_string();
+    let wait = state.config.parse_wait;
+    let slot = tokio::time::timeout(wait, state.parses.clone().acquire_owned())
+        .await
+        .map_err(|_| {
+            ApiError::busy(
+                format!(
+                    "every parse slot ({}) stayed busy for {} s; retry the upload later",
+                    state.config.max_concurrent_parses,
+                    wait.as_secs_f64()
+                ),
+                wait.as_secs().max(1),
+            )
+        })?
+        .map_err(ApiError::internal)?;
     let parsed = tokio::task::spawn_blocking(move || -> ApiResult<(Scan, Vec<[f32; 3]>)> {
-        let bytes = std::fs::read(&path).map_err(ApiError::internal)?;
-        let scan = capgrasp_scan::read_bytes(&bytes, Some(&hint), &options)?;
+        let _slot = slot;
+        let scan = capgrasp_scan::read_path_named(&path, Some(&hint), &options)?;
         let cloud = viewer_cloud(&scan);
         Ok((scan, cloud))
     })
