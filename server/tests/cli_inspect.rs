@@ -137,7 +137,11 @@ fn a_scale_that_overflows_the_coordinates_or_is_not_positive_exits_2() {
         .args(["--json", "inspect", file, "--scale=1e30"])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]

@@ -104,13 +104,14 @@ async fn uploads_get_503_with_retry_after_while_every_parse_slot_is_busy() {
         .map(|v| v.to_str().unwrap().to_string());
     let p = problem(r, StatusCode::SERVICE_UNAVAILABLE).await;
     assert_eq!(p["type"], "urn:capgrasp:problem:busy");
-    assert!(
-        p["detail"].as_str().unwrap().contains("parse slot"),
-        "{p}"
-    );
+    assert!(p["detail"].as_str().unwrap().contains("parse slot"), "{p}");
     assert_eq!(retry_after.as_deref(), Some("1"));
     assert!(waited >= Duration::from_millis(300), "{waited:?}");
-    assert_eq!(server.object_count().await, before, "a refused upload stores nothing");
+    assert_eq!(
+        server.object_count().await,
+        before,
+        "a refused upload stores nothing"
+    );
 
     // A slot that frees up while the upload waits lets it through.
     let release = tokio::spawn(async move {
@@ -155,9 +156,7 @@ async fn half_angles_outside_0_to_180_get_422_never_a_clamp() {
     let r = server.upload("cube.xyz", cube_xyz(), None).await;
     let object = json_status(r, StatusCode::CREATED).await;
     let object_id = object["id"].as_i64().unwrap();
-    let cone = |half: f64| {
-        json!({"object_id": object_id, "name": "c", "axis": [0.0, 0.0, 1.0], "half_angle_deg": half})
-    };
+    let cone = |half: f64| json!({"object_id": object_id, "name": "c", "axis": [0.0, 0.0, 1.0], "half_angle_deg": half});
     for half in [0.0, -5.0, 200.0, 180.000001] {
         let r = server
             .send(reqwest::Method::POST, "/constraints", &cone(half))
