@@ -46,6 +46,11 @@ pub struct Config {
     pub shutdown_grace: Duration,
     /// Who may enqueue `generate-dataset`, `train` and `benchmark`.
     pub heavy_jobs: routes::jobs::HeavyJobs,
+    /// Uploads parsed at once (each holds its file and decoded scan in memory, up to
+    /// about 4x the upload limit); more wait for a slot.
+    pub max_concurrent_parses: usize,
+    /// How long an upload waits for a parse slot before it gets 503 with Retry-After.
+    pub parse_wait: Duration,
 }
 
 impl Config {
@@ -64,6 +69,10 @@ impl Config {
             seed_demo: true,
             shutdown_grace: Duration::from_secs(30),
             heavy_jobs: routes::jobs::HeavyJobs::Admins,
+            max_concurrent_parses: std::thread::available_parallelism()
+                .map_or(1, |n| n.get())
+                .clamp(1, 4),
+            parse_wait: Duration::from_secs(30),
         }
     }
 
@@ -84,6 +93,8 @@ pub struct AppState {
     /// Flips to true when the server begins to stop; long-lived responses (SSE) end.
     pub stopping: watch::Receiver<bool>,
     stop: Arc<watch::Sender<bool>>,
+    /// Parse slots, `config.max_concurrent_parses` of them.
+    pub parses: Arc<tokio::sync::Semaphore>,
 }
 
 impl AppState {
@@ -113,7 +124,11 @@ pub async fn open_state(config: Config) -> anyhow::Result<AppState> {
         QueueConfig::default(),
     );
     let (stop, stopping) = watch::channel(false);
+    let parses = Arc::new(tokio::sync::Semaphore::new(
+        config.max_concurrent_parses.max(1),
+    ));
     Ok(AppState {
+        parses,
         db,
         blobs,
         queue,
