@@ -11,6 +11,10 @@ export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
 
 step() { printf '\n==> %s\n' "$*"; }
 
+step "no test, default or product code depends on data beside the repository"
+scripts/check-no-shared.sh --self-test
+scripts/check-no-shared.sh
+
 step "cargo fmt --check"
 cargo fmt --all -- --check
 

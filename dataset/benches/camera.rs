@@ -13,13 +13,14 @@ fn objects() -> Vec<(&'static str, ObjectMesh)> {
         "mug",
         ObjectMesh::from_parts(procedural::generate(ShapeKind::Mug, 1)).expect("mug"),
     )];
-    let shared = concat!(
+    // A blob vendored for the tests (tests/data/README.md).
+    let blob = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../shared/data/objects/random/001.obj"
+        "/../tests/data/objects/random/001.obj"
     );
-    if let Ok(m) = capgrasp_dataset::objects::load_mesh_file(std::path::Path::new(shared), 0.015) {
-        out.push(("blob_001", ObjectMesh::single(m).expect("blob")));
-    }
+    let m = capgrasp_dataset::objects::load_mesh_file(std::path::Path::new(blob), 0.015)
+        .expect("blob 001");
+    out.push(("blob_001", ObjectMesh::single(m).expect("blob")));
     out
 }
 

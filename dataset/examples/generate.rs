@@ -1,7 +1,7 @@
 //! Generates a dataset from a recipe without building the server:
 //! `cargo run --release -p capgrasp-dataset --example generate -- OUT [RECIPE.json]`
-//! (no recipe: the default recipe of docs/datasets.md, shared meshes from
-//! `../shared/data/objects/random`). Progress goes to stderr, the report to stdout.
+//! (no recipe: the default recipe of docs/datasets.md, procedural objects only).
+//! Progress goes to stderr, the report to stdout.
 
 use std::path::Path;
 use std::sync::Mutex;
@@ -46,7 +46,7 @@ fn main() -> std::process::ExitCode {
                 return std::process::ExitCode::from(2);
             }
         },
-        None => Recipe::default_recipe(Path::new(capgrasp_dataset::recipe::SHARED_RANDOM_MESHES)),
+        None => Recipe::default_recipe(),
     };
     let task = Log {
         start: Instant::now(),

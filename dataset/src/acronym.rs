@@ -194,7 +194,8 @@ mod tests {
     use capgrasp_sim::acronym::{AcronymGrasps, write};
     use nalgebra::{Matrix4, Point3, UnitQuaternion, Vector3};
 
-    const ACRONYM: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/acronym");
+    /// ACRONYM's two example objects, vendored in the repository (tests/data/README.md).
+    const ACRONYM: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data/acronym");
 
     /// ACRONYM's fingertip markers (acronym_tools `create_gripper_marker`), its frame.
     const ACRONYM_TIPS: [[f64; 3]; 2] = [[0.041, 0.0, 0.11217], [-0.041, 0.0, 0.11217]];

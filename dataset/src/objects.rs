@@ -131,23 +131,22 @@ pub fn procedural_spec(index: usize, seed: u64) -> ObjectSpec {
 mod tests {
     use super::*;
 
-    const SHARED: &str = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../shared/data/objects/random"
-    );
+    /// The blobs vendored for the tests (tests/data/README.md).
+    const BLOBS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data/objects/random");
 
     #[test]
-    fn shared_meshes_load_at_graspable_size() {
-        let files = mesh_files_in(Path::new(SHARED)).unwrap();
-        assert_eq!(files.len(), 800);
+    fn vendored_blobs_load_at_graspable_size() {
+        let files = mesh_files_in(Path::new(BLOBS)).unwrap();
+        assert_eq!(files.len(), 13);
         let mut closed = 0;
         let mut errors = Vec::new();
         let mut unreadable = 0;
-        for f in files.iter().step_by(8) {
+        for f in &files {
             let m = match load_mesh_file(f, 0.015) {
                 Ok(m) => m,
                 Err(e) => {
                     // 168.obj holds NaN vertices: a clear error, not a panic.
+                    assert!(f.ends_with("168.obj"), "{}: {e}", f.display());
                     assert!(e.to_string().contains("NaN"), "{e}");
                     unreadable += 1;
                     continue;
@@ -161,11 +160,11 @@ mod tests {
                 Err(e) => errors.push(format!("{}: {e}", f.display())),
             }
         }
-        // Most of the shared blobs are watertight once welded; the rest have a few
-        // non-manifold edges (still usable: rays and samples only need the surface).
-        assert!(unreadable <= 1);
-        assert!(closed >= 80, "only {closed}/100 closed: {errors:?}");
-        eprintln!("{closed}/100 closed; {:?}", &errors[..errors.len().min(5)]);
+        // Most blobs are watertight once welded; the rest have a few non-manifold edges
+        // (still usable: rays and samples only need the surface).
+        assert_eq!(unreadable, 1);
+        assert!(closed >= 9, "only {closed}/12 closed: {errors:?}");
+        eprintln!("{closed}/12 closed; {errors:?}");
     }
 
     #[test]
@@ -175,7 +174,7 @@ mod tests {
         std::fs::write(&p, "this is not an obj\n").unwrap();
         assert!(load_mesh_file(&p, 1.0).is_err());
         assert!(load_mesh_file(Path::new("/nonexistent/x.obj"), 1.0).is_err());
-        let files = mesh_files_in(Path::new(SHARED)).unwrap();
+        let files = mesh_files_in(Path::new(BLOBS)).unwrap();
         let e = load_mesh_file(&files[0], -1.0).unwrap_err();
         assert!(e.to_string().contains("scale"));
     }

@@ -113,25 +113,15 @@ impl Default for Recipe {
     }
 }
 
-/// The shared meshes folder relative to the project root, used by [`Recipe::default_recipe`].
-pub const SHARED_RANDOM_MESHES: &str = "../shared/data/objects/random";
-
 impl Recipe {
-    /// The documented default (docs/datasets.md): 100 procedural + 120 shared meshes for
-    /// training, 20 + 20 held out, 500 grasps and 20 views each.
-    pub fn default_recipe(shared_meshes: &Path) -> Self {
-        let dir = |skip, limit| ObjectSource::Directory {
-            path: shared_meshes.to_path_buf(),
-            scale: 0.015,
-            skip,
-            limit: Some(limit),
-            require_closed: true,
-        };
+    /// The documented default (docs/datasets.md): procedural objects only, so it needs no
+    /// files: 220 for training (20 of each shape kind), 44 held out (4 of each, seeds
+    /// from the held-out stream), 500 grasps and 20 views each.
+    pub fn default_recipe() -> Self {
+        let kinds = crate::procedural::ShapeKind::ALL.len();
         Self {
-            train: vec![ObjectSource::Procedural { count: 110 }, dir(0, 110)],
-            // Held-out meshes start at file 760 so that 20 closed ones remain after the
-            // checks (780-799 hold 4 open or NaN meshes).
-            held_out: vec![ObjectSource::Procedural { count: 22 }, dir(760, 20)],
+            train: vec![ObjectSource::Procedural { count: 20 * kinds }],
+            held_out: vec![ObjectSource::Procedural { count: 4 * kinds }],
             // Hand search: most antipodal pairs admit a collision-free roll; without it
             // three in four candidates collide and positives are scarce.
             antipodal: AntipodalConfig {
@@ -209,6 +199,9 @@ impl Recipe {
                         limit,
                         require_closed,
                     } => {
+                        if !path.is_dir() {
+                            return Err(missing(path, "mesh folder"));
+                        }
                         let files = objects::mesh_files_in(path)?;
                         if files.is_empty() {
                             return Err(DatasetError::BadInput(format!(
@@ -247,10 +240,15 @@ impl Recipe {
                             }
                         }
                     }
-                    ObjectSource::File { path, scale } => specs.push(ObjectSpec::File {
-                        path: path.clone(),
-                        scale: *scale,
-                    }),
+                    ObjectSource::File { path, scale } => {
+                        if !path.is_file() {
+                            return Err(missing(path, "mesh file"));
+                        }
+                        specs.push(ObjectSpec::File {
+                            path: path.clone(),
+                            scale: *scale,
+                        })
+                    }
                 }
             }
             for (i, spec) in specs.into_iter().enumerate() {
@@ -275,9 +273,92 @@ impl Recipe {
     }
 }
 
+/// A mesh source of a recipe that is not on this machine.
+fn missing(path: &Path, what: &str) -> DatasetError {
+    DatasetError::BadInput(format!(
+        "the recipe's {what} {} does not exist: a recipe that names mesh files needs them \
+         on this machine (put them there or change the path; the default recipe needs none)",
+        path.display()
+    ))
+}
+
 /// A folder file that [`Recipe::expand`] left out, and why.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Excluded {
     pub path: PathBuf,
     pub reason: String,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::procedural::ShapeKind;
+
+    #[test]
+    fn the_default_recipe_needs_no_files() {
+        let recipe = Recipe::default_recipe();
+        recipe.validate().unwrap();
+        assert!(
+            recipe
+                .train
+                .iter()
+                .chain(&recipe.held_out)
+                .all(|s| matches!(s, ObjectSource::Procedural { .. })),
+            "{recipe:?}"
+        );
+        let (objects, excluded) = recipe.expand().unwrap();
+        assert!(excluded.is_empty());
+        let split = |s: Split| objects.iter().filter(move |o| o.split == s);
+        assert_eq!(split(Split::Train).count(), 220);
+        assert_eq!(split(Split::HeldOut).count(), 44);
+        for kind in ShapeKind::ALL {
+            let of_kind = |s| {
+                split(s)
+                    .filter(|o| matches!(o.source, ObjectSpec::Procedural { kind: k, .. } if k == kind))
+                    .count()
+            };
+            assert_eq!(of_kind(Split::Train), 20, "{}", kind.name());
+            assert_eq!(of_kind(Split::HeldOut), 4, "{}", kind.name());
+        }
+        assert_eq!(recipe.antipodal.collision_free_tries, 8);
+    }
+
+    #[test]
+    fn a_recipe_naming_missing_meshes_says_so() {
+        let dir = tempfile::tempdir().unwrap();
+        let gone = dir.path().join("meshes");
+        for (source, what) in [
+            (
+                ObjectSource::Directory {
+                    path: gone.clone(),
+                    scale: 0.015,
+                    skip: 0,
+                    limit: None,
+                    require_closed: true,
+                },
+                "mesh folder",
+            ),
+            (
+                ObjectSource::File {
+                    path: gone.join("a.obj"),
+                    scale: 1.0,
+                },
+                "mesh file",
+            ),
+        ] {
+            let recipe = Recipe {
+                train: vec![ObjectSource::Procedural { count: 1 }],
+                held_out: vec![source],
+                ..Recipe::default()
+            };
+            let err = recipe.expand().unwrap_err();
+            assert!(err.is_bad_input(), "{err}");
+            let msg = err.to_string();
+            assert!(
+                msg.contains(&format!("the recipe's {what} {}", gone.display()))
+                    && msg.contains("does not exist"),
+                "{msg}"
+            );
+        }
+    }
 }

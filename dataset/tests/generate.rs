@@ -8,10 +8,8 @@ use capgrasp_dataset::generate::make_object;
 use capgrasp_dataset::{DatasetError, ObjectSource, Recipe, generate};
 use capgrasp_models::task::{CancelFlag, Silent};
 
-const SHARED: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../../shared/data/objects/random"
-);
+/// The blobs vendored for the tests (tests/data/README.md).
+const BLOBS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data/objects/random");
 
 fn recipe() -> Recipe {
     let mut r = Recipe {
@@ -19,7 +17,7 @@ fn recipe() -> Recipe {
         train: vec![
             ObjectSource::Procedural { count: 3 },
             ObjectSource::Directory {
-                path: PathBuf::from(SHARED),
+                path: PathBuf::from(BLOBS),
                 scale: 0.015,
                 skip: 10,
                 limit: Some(1),

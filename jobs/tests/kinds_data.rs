@@ -147,7 +147,7 @@ async fn bad_payloads_are_refused_at_enqueue() {
         .await,
     );
     assert!(msg.contains("grasps per object"), "{msg}");
-    for path in ["/etc", "../shared", "meshes/../../x"] {
+    for path in ["/etc", "../outside", "meshes/../../x"] {
         let msg = invalid(
             enqueue(
                 "generate-dataset",

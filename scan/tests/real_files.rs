@@ -1,12 +1,21 @@
-//! Reading the real meshes in ../shared/data (the random objects, the Panda gripper and
-//! ACRONYM's files).
+//! Reading real meshes: the random objects and ACRONYM's files vendored in tests/data
+//! (tests/data/README.md) and the Panda gripper's meshes in models/data.
 
 use std::path::{Path, PathBuf};
 
 use capgrasp_scan::{Encoding, ErrorKind, Format, ReadOptions, Units, read_path};
 
 fn data(rel: &str) -> PathBuf {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data")).join(rel)
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data")).join(rel)
+}
+
+/// The product's own copies of the Panda gripper's meshes.
+fn gripper(name: &str) -> PathBuf {
+    Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../models/data/grippers/franka_panda"
+    ))
+    .join(name)
 }
 
 fn vertex_lines(path: &Path) -> usize {
@@ -26,7 +35,7 @@ fn every_random_object_reads_as_a_centimetre_scale_mesh() {
         .filter(|p| p.extension().is_some_and(|e| e == "obj"))
         .collect();
     files.sort();
-    assert_eq!(files.len(), 800);
+    assert_eq!(files.len(), 13);
     let options = ReadOptions::with_scale(0.015);
     for path in &files {
         if path.ends_with("168.obj") {
@@ -54,7 +63,7 @@ fn every_random_object_reads_as_a_centimetre_scale_mesh() {
 #[test]
 fn gripper_meshes_read_in_metres() {
     for name in ["hand.obj", "finger.obj"] {
-        let path = data(&format!("gripper/franka_panda/{name}"));
+        let path = gripper(name);
         let scan = read_path(&path, &ReadOptions::default()).unwrap();
         assert!(scan.is_mesh());
         assert_eq!(scan.points.len(), vertex_lines(&path), "{name}");
@@ -82,7 +91,7 @@ fn acronym_meshes_read() {
 #[test]
 fn acronym_collision_stl_matches_the_documented_gripper_box() {
     let scan = read_path(
-        &data("acronym/franka_gripper_collision_mesh.stl"),
+        &gripper("franka_gripper_collision_mesh.stl"),
         &ReadOptions::default(),
     )
     .unwrap();

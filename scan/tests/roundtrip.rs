@@ -9,7 +9,7 @@ use capgrasp_scan::{
 use nalgebra::{Point3, Vector3};
 
 fn data(rel: &str) -> std::path::PathBuf {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data")).join(rel)
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data")).join(rel)
 }
 
 /// A random object with colours and normals added, so every channel is exercised.

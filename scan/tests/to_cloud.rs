@@ -69,7 +69,7 @@ fn conversion_is_deterministic_for_a_seed() {
 fn fps_spreads_samples_better_than_the_first_n_samples() {
     let path = Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../shared/data/objects/random/003.obj"
+        "/../tests/data/objects/random/003.obj"
     ));
     let mesh = read_path(path, &ReadOptions::with_scale(0.015)).unwrap();
     let cloud = mesh.to_cloud(256, 1);

@@ -2,8 +2,9 @@
 
 use std::process::Command;
 
-fn shared(rel: &str) -> String {
-    format!("{}/../../shared/data/{rel}", env!("CARGO_MANIFEST_DIR"))
+/// A file of the test data vendored in the repository (tests/data/README.md).
+fn data(rel: &str) -> String {
+    format!("{}/../tests/data/{rel}", env!("CARGO_MANIFEST_DIR"))
 }
 
 fn capgrasp(args: &[&str]) -> std::process::Output {
@@ -19,9 +20,9 @@ fn acronym_file_reports_agreement() {
         "--json",
         "evaluate",
         "--object",
-        &shared("acronym/Mug_10f6e09036350e92b3f21f1137c3c347.obj"),
+        &data("acronym/Mug_10f6e09036350e92b3f21f1137c3c347.obj"),
         "--grasps",
-        &shared("acronym/Mug_10f6e09036350e92b3f21f1137c3c347_0.0002682457830986903.h5"),
+        &data("acronym/Mug_10f6e09036350e92b3f21f1137c3c347_0.0002682457830986903.h5"),
         "--stage",
         "analytic",
     ]);
@@ -120,7 +121,7 @@ fn bad_input_exits_with_code_2() {
         "--json",
         "evaluate",
         "--object",
-        &shared("acronym/Mug_10f6e09036350e92b3f21f1137c3c347.obj"),
+        &data("acronym/Mug_10f6e09036350e92b3f21f1137c3c347.obj"),
         "--grasps",
         grasps.to_str().unwrap(),
     ]);
@@ -138,7 +139,7 @@ fn bad_input_exits_with_code_2() {
     let stage = capgrasp(&[
         "evaluate",
         "--object",
-        &shared("acronym/Mug_10f6e09036350e92b3f21f1137c3c347.obj"),
+        &data("acronym/Mug_10f6e09036350e92b3f21f1137c3c347.obj"),
         "--grasps",
         grasps.to_str().unwrap(),
         "--stage",

@@ -3,7 +3,12 @@
 use std::process::Command;
 
 const BIN: &str = env!("CARGO_BIN_EXE_capgrasp");
-const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data");
+/// The test data vendored in the repository (tests/data/README.md).
+const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data");
+const GRIPPER: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../models/data/grippers/franka_panda"
+);
 const MALFORMED: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../scan/tests/malformed");
 
 #[test]
@@ -53,7 +58,7 @@ fn inspect_prints_human_output_for_the_gripper_stl() {
     let out = Command::new(BIN)
         .args([
             "inspect",
-            &format!("{DATA}/acronym/franka_gripper_collision_mesh.stl"),
+            &format!("{GRIPPER}/franka_gripper_collision_mesh.stl"),
         ])
         .output()
         .unwrap();

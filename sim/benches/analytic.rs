@@ -13,8 +13,8 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 mod common;
 
 fn mug() -> (ObjectMesh, Vec<capgrasp_models::Grasp>) {
-    let d = capgrasp_sim::acronym::read(&common::shared(common::MUG_H5)).expect("ACRONYM mug");
-    let mesh = common::load_obj(&common::shared(common::MUG_OBJ), d.scale.expect("scale"));
+    let d = capgrasp_sim::acronym::read(&common::data(common::MUG_H5)).expect("ACRONYM mug");
+    let mesh = common::load_obj(&common::data(common::MUG_OBJ), d.scale.expect("scale"));
     (mesh, d.grasps)
 }
 

@@ -12,9 +12,9 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 mod common;
 
 fn bench(c: &mut Criterion) {
-    let d = capgrasp_sim::acronym::read(&common::shared(common::MUG_H5)).expect("ACRONYM mug");
+    let d = capgrasp_sim::acronym::read(&common::data(common::MUG_H5)).expect("ACRONYM mug");
     let mesh: ObjectMesh =
-        common::load_obj(&common::shared(common::MUG_OBJ), d.scale.expect("scale"));
+        common::load_obj(&common::data(common::MUG_OBJ), d.scale.expect("scale"));
     // Grasps that reach physics (collision-free, closing on the object).
     // CAPGRASP_SIM_CONFIG may hold a JSON config to compare settings.
     let cfg: EvalConfig = std::env::var("CAPGRASP_SIM_CONFIG")

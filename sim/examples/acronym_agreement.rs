@@ -27,12 +27,12 @@ fn main() {
         (common::MUG_OBJ, common::MUG_H5),
         (common::TABLE_OBJ, common::TABLE_H5),
     ] {
-        let mut data = acronym::read(&common::shared(h5)).expect("ACRONYM file");
+        let mut data = acronym::read(&common::data(h5)).expect("ACRONYM file");
         data.grasps.truncate(limit);
         if let Some(l) = data.labels.as_mut() {
             l.truncate(limit);
         }
-        let mesh = common::load_obj(&common::shared(obj), data.scale.expect("scale"));
+        let mesh = common::load_obj(&common::data(obj), data.scale.expect("scale"));
         let t = std::time::Instant::now();
         let (outcomes, agreement) =
             acronym_agreement(&mesh, &data, &config, &Silent).expect("agreement");

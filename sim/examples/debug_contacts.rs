@@ -8,8 +8,8 @@ use capgrasp_sim::config::Stage;
 use capgrasp_sim::{EvalConfig, evaluate};
 
 fn main() {
-    let d = capgrasp_sim::acronym::read(&common::shared(common::MUG_H5)).expect("h5");
-    let mesh = common::load_obj(&common::shared(common::MUG_OBJ), d.scale.expect("scale"));
+    let d = capgrasp_sim::acronym::read(&common::data(common::MUG_H5)).expect("h5");
+    let mesh = common::load_obj(&common::data(common::MUG_OBJ), d.scale.expect("scale"));
     let labels = d.labels.expect("labels");
     let cfg = EvalConfig {
         stage: Stage::Both,

@@ -11,8 +11,8 @@ fn main() {
         (common::MUG_OBJ, common::MUG_H5),
         (common::TABLE_OBJ, common::TABLE_H5),
     ] {
-        let d = capgrasp_sim::acronym::read(&common::shared(h5)).expect("h5");
-        let mesh = common::load_obj(&common::shared(obj), d.scale.expect("scale"));
+        let d = capgrasp_sim::acronym::read(&common::data(h5)).expect("h5");
+        let mesh = common::load_obj(&common::data(obj), d.scale.expect("scale"));
         let tm = mesh.trimesh();
         let vol = parry3d::mass_properties::MassProperties::from_trimesh(
             1.0,

@@ -27,8 +27,8 @@ fn main() {
         Some(p) => serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap(),
         None => EvalConfig::default(),
     };
-    let d = capgrasp_sim::acronym::read(&common::shared(h5)).unwrap();
-    let mesh = common::load_obj(&common::shared(obj), d.scale.unwrap());
+    let d = capgrasp_sim::acronym::read(&common::data(h5)).unwrap();
+    let mesh = common::load_obj(&common::data(obj), d.scale.unwrap());
     let r = capgrasp_sim::evaluate::replay(&mesh, None, &d.grasps[i], &cfg).unwrap();
     println!(
         "verdict {:?} width {:.4} motion {:?}",

@@ -34,9 +34,9 @@ fn main() {
         ("mug", common::MUG_OBJ, common::MUG_H5),
         ("table", common::TABLE_OBJ, common::TABLE_H5),
     ] {
-        let path = common::shared(h5);
+        let path = common::data(h5);
         let d = capgrasp_sim::acronym::read(&path).expect("h5");
-        let mesh = common::load_obj(&common::shared(obj), d.scale.expect("scale"));
+        let mesh = common::load_obj(&common::data(obj), d.scale.expect("scale"));
         let mp = mesh.mass_properties(150.0).expect("closed mesh");
         let com = Point3::new(
             mp.local_com.x as f64,

@@ -21,8 +21,8 @@ fn main() {
         ("mug", common::MUG_OBJ, common::MUG_H5),
         ("table", common::TABLE_OBJ, common::TABLE_H5),
     ] {
-        let d = capgrasp_sim::acronym::read(&common::shared(h5)).expect("h5");
-        let mesh = common::load_obj(&common::shared(obj), d.scale.expect("scale"));
+        let d = capgrasp_sim::acronym::read(&common::data(h5)).expect("h5");
+        let mesh = common::load_obj(&common::data(obj), d.scale.expect("scale"));
         let labels = d.labels.expect("labels");
         let hand = HandGeometry::new(&cfg.gripper, &cfg.analytic);
         for (i, (g, l)) in d.grasps.iter().zip(&labels).enumerate() {

@@ -7,8 +7,8 @@ use capgrasp_sim::analytic::{HandGeometry, analyze, collision};
 use capgrasp_sim::config::AnalyticConfig;
 
 fn main() {
-    let d = capgrasp_sim::acronym::read(&common::shared(common::MUG_H5)).expect("h5");
-    let mesh = common::load_obj(&common::shared(common::MUG_OBJ), d.scale.expect("scale"));
+    let d = capgrasp_sim::acronym::read(&common::data(common::MUG_H5)).expect("h5");
+    let mesh = common::load_obj(&common::data(common::MUG_OBJ), d.scale.expect("scale"));
     let gripper = capgrasp_models::Gripper::franka_panda();
     let cfg = AnalyticConfig {
         quality_samples: std::env::args()

@@ -15,7 +15,7 @@ fn reads_the_example_files() {
         (common::MUG_H5, 0.645, 0.0002682457830986903),
         (common::TABLE_H5, 0.78, 0.009700376721042367),
     ] {
-        let d = acronym::read(&common::shared(h5)).unwrap();
+        let d = acronym::read(&common::data(h5)).unwrap();
         assert_eq!(d.grasps.len(), 2000);
         let labels = d.labels.unwrap();
         let frac = labels.iter().filter(|l| **l).count() as f64 / 2000.0;
@@ -28,7 +28,7 @@ fn reads_the_example_files() {
 
 #[test]
 fn write_then_read_round_trip() {
-    let d = acronym::read(&common::shared(common::MUG_H5)).unwrap();
+    let d = acronym::read(&common::data(common::MUG_H5)).unwrap();
     let small = AcronymGrasps {
         grasps: d.grasps[..5].to_vec(),
         labels: Some(d.labels.as_ref().unwrap()[..5].to_vec()),
@@ -55,8 +55,8 @@ fn write_then_read_round_trip() {
 /// a frame rotated a quarter turn about the approach (fingers along y) mostly does not.
 #[test]
 fn acronym_frame_is_capgrasp_frame() {
-    let d = acronym::read(&common::shared(common::MUG_H5)).unwrap();
-    let mesh = common::load_obj(&common::shared(common::MUG_OBJ), d.scale.unwrap());
+    let d = acronym::read(&common::data(common::MUG_H5)).unwrap();
+    let mesh = common::load_obj(&common::data(common::MUG_OBJ), d.scale.unwrap());
     let labels = d.labels.unwrap();
     let positives: Vec<_> = d
         .grasps
@@ -102,8 +102,8 @@ fn acronym_frame_is_capgrasp_frame() {
 /// pieces fall back to a slightly coarser decomposition (140 voxels).
 #[test]
 fn failed_decomposition_falls_back_to_a_coarser_one() {
-    let d = acronym::read(&common::shared(common::MUG_H5)).unwrap();
-    let mesh = common::load_obj(&common::shared(common::MUG_OBJ), d.scale.unwrap());
+    let d = acronym::read(&common::data(common::MUG_H5)).unwrap();
+    let mesh = common::load_obj(&common::data(common::MUG_OBJ), d.scale.unwrap());
     let pieces = mesh.convex_pieces_at(160);
     assert!(!pieces.is_empty());
     let coarse = mesh.convex_pieces_at(140);
@@ -120,8 +120,8 @@ fn failed_decomposition_falls_back_to_a_coarser_one() {
 /// but its combined outcome follows the config's gate on the friction test.
 #[test]
 fn agreement_combined_outcome_follows_the_friction_gate() {
-    let mut d = acronym::read(&common::shared(common::MUG_H5)).unwrap();
-    let mesh = common::load_obj(&common::shared(common::MUG_OBJ), d.scale.unwrap());
+    let mut d = acronym::read(&common::data(common::MUG_H5)).unwrap();
+    let mesh = common::load_obj(&common::data(common::MUG_OBJ), d.scale.unwrap());
     d.grasps.truncate(40);
     d.labels.as_mut().unwrap().truncate(40);
     let cfg = EvalConfig {

@@ -7,7 +7,7 @@ use capgrasp_models::task::{CancelFlag, Silent};
 use capgrasp_sim::{EvalConfig, evaluate};
 
 fn run(threads: usize, grasps: &[Grasp], cfg: &EvalConfig) -> Vec<capgrasp_sim::Outcome> {
-    let mesh = common::load_obj(&common::shared(common::MUG_OBJ), 0.0002682457830986903);
+    let mesh = common::load_obj(&common::data(common::MUG_OBJ), 0.0002682457830986903);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -17,7 +17,7 @@ fn run(threads: usize, grasps: &[Grasp], cfg: &EvalConfig) -> Vec<capgrasp_sim::
 
 #[test]
 fn same_seed_same_outcomes_on_one_and_two_threads() {
-    let data = capgrasp_sim::acronym::read(&common::shared(common::MUG_H5)).unwrap();
+    let data = capgrasp_sim::acronym::read(&common::data(common::MUG_H5)).unwrap();
     let grasps: Vec<Grasp> = data.grasps.iter().copied().step_by(50).take(40).collect();
     let cfg = EvalConfig {
         seed: 7,
@@ -46,8 +46,8 @@ fn same_seed_same_outcomes_on_one_and_two_threads() {
 
 #[test]
 fn cancellation_stops_the_evaluation() {
-    let mesh = common::load_obj(&common::shared(common::MUG_OBJ), 0.0002682457830986903);
-    let data = capgrasp_sim::acronym::read(&common::shared(common::MUG_H5)).unwrap();
+    let mesh = common::load_obj(&common::data(common::MUG_OBJ), 0.0002682457830986903);
+    let data = capgrasp_sim::acronym::read(&common::data(common::MUG_H5)).unwrap();
     let flag = CancelFlag::default();
     flag.cancel();
     assert!(evaluate(&mesh, &data.grasps, &EvalConfig::default(), &flag).is_err());

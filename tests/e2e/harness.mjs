@@ -1,6 +1,6 @@
 // Shared pieces of the browser tests: a real `capgrasp serve` on an ephemeral port with
 // a temporary data dir, Debian's chromium through playwright-core, canvas pixel reads,
-// and test data converted from ../shared/data.
+// and test data converted from the files vendored in tests/data (tests/data/README.md).
 
 import { spawn } from 'node:child_process';
 import fs from 'node:fs';
@@ -11,7 +11,7 @@ import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
 
 export const REPO = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '../..');
-export const SHARED = path.resolve(REPO, '../shared/data');
+export const TEST_DATA = path.join(REPO, 'tests', 'data');
 export const SCREENSHOTS = path.join(REPO, 'artifacts', 'screenshots');
 export const ADMIN_USER = 'admin';
 export const ADMIN_PASSWORD = 'e2e-admin-password-1234';
@@ -146,7 +146,7 @@ export async function settle(page, ms = 400) {
   await page.waitForTimeout(ms);
 }
 
-/** An OBJ from the shared blobs as an ASCII PLY mesh in metres (scale applied). */
+/** An OBJ of the vendored blobs as an ASCII PLY mesh in metres (scale applied). */
 export function objToPly(objPath, scale) {
   const v = [], f = [];
   for (const line of fs.readFileSync(objPath, 'utf8').split('\n')) {

@@ -8,7 +8,7 @@ import os from 'node:os';
 import path from 'node:path';
 import { after, before, test } from 'node:test';
 import {
-  ADMIN_PASSWORD, ADMIN_USER, REPO, SHARED, canvasPixels, changedPixels, launchBrowser, nonBackgroundPixels,
+  ADMIN_PASSWORD, ADMIN_USER, REPO, TEST_DATA, canvasPixels, changedPixels, launchBrowser, nonBackgroundPixels,
   objToPly, settle, shot, startServer,
 } from './harness.mjs';
 
@@ -60,9 +60,9 @@ test('log in through the login form', async () => {
   assert.equal(await page.textContent(byTestId('user')), ADMIN_USER);
 });
 
-test('upload a PLY converted from the shared blobs and see its points on the canvas', async () => {
+test('upload a PLY converted from the vendored blobs and see its points on the canvas', async () => {
   const ply = path.join(tmp, 'blob-003.ply');
-  fs.writeFileSync(ply, objToPly(path.join(SHARED, 'objects/random/003.obj'), 0.015));
+  fs.writeFileSync(ply, objToPly(path.join(TEST_DATA, 'objects/random/003.obj'), 0.015));
   await page.fill(byTestId('upload-scale'), '1');
   const uploaded = page.waitForResponse((r) => r.url().endsWith('/api/v1/objects') && r.request().method() === 'POST');
   await page.setInputFiles(byTestId('upload-input'), ply);
@@ -94,7 +94,7 @@ test('upload a PLY converted from the shared blobs and see its points on the can
 test('upload an OBJ and see it rendered', async () => {
   await page.fill(byTestId('upload-scale'), '0.015');
   const uploaded = page.waitForResponse((r) => r.url().endsWith('/api/v1/objects') && r.request().method() === 'POST');
-  await page.setInputFiles(byTestId('upload-input'), path.join(SHARED, 'objects/random/001.obj'));
+  await page.setInputFiles(byTestId('upload-input'), path.join(TEST_DATA, 'objects/random/001.obj'));
   const res = await uploaded;
   assert.equal(res.status(), 201, `OBJ upload answered ${res.status()}: ${await res.text()}`);
   state.objObject = await res.json();

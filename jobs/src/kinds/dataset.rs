@@ -1,8 +1,8 @@
 //! `generate-dataset`: a labelled grasp dataset made by `capgrasp_dataset::generate` (the
 //! function behind `capgrasp dataset generate`) in `<data_dir>/datasets/<name>`.
 //!
-//! The recipe is given in full: the CLI's default recipe reads the shared mesh library,
-//! which a server does not have. Mesh sources name paths relative to the data folder, so
+//! The recipe is given in full (the CLI's default recipe is `Recipe::default_recipe`,
+//! procedural objects only). Mesh sources name paths relative to the data folder, so
 //! a job can read only what the operator put there. The generator writes each object
 //! file atomically and resumes a folder made from the same recipe, so a cancelled job
 //! leaves a partial dataset that the next job with the same recipe completes.

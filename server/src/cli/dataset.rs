@@ -91,9 +91,7 @@ fn build_recipe(a: &GenerateArgs) -> Result<Recipe, CliError> {
             serde_json::from_str(&text)
                 .map_err(|e| CliError::bad_input(format!("invalid recipe {}: {e}", p.display())))?
         }
-        None if a.objects.is_empty() => Recipe::default_recipe(std::path::Path::new(
-            capgrasp_dataset::recipe::SHARED_RANDOM_MESHES,
-        )),
+        None if a.objects.is_empty() => Recipe::default_recipe(),
         None => Recipe::default(),
     };
     let parse = |v: &[String]| -> Result<Vec<ObjectSource>, CliError> {

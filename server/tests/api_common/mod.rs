@@ -209,13 +209,14 @@ pub async fn problem(r: Response, status: StatusCode) -> Value {
     v
 }
 
-/// A small real mesh from the shared test data (scale 0.015 m per unit).
+/// A small real mesh from the test data vendored in the repository (tests/data/README.md;
+/// scale 0.015 m per unit).
 pub fn blob_obj() -> Vec<u8> {
     std::fs::read(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../shared/data/objects/random/000.obj"
+        "/../tests/data/objects/random/000.obj"
     ))
-    .expect("shared test data")
+    .expect("vendored test data")
 }
 
 /// A tiny point cloud as XYZ text (a 5 cm cube's corners).

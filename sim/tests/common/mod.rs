@@ -1,12 +1,13 @@
 //! Test helpers: a tiny OBJ reader (vertices and faces only) so the tests do not depend
-//! on the scan crate, and paths into the shared data.
+//! on the scan crate, and paths into the test data vendored in the repository
+//! (tests/data/README.md).
 #![allow(dead_code)]
 
 use capgrasp_sim::ObjectMesh;
 use nalgebra::Point3;
 
-pub fn shared(rel: &str) -> std::path::PathBuf {
-    std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data")).join(rel)
+pub fn data(rel: &str) -> std::path::PathBuf {
+    std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data")).join(rel)
 }
 
 /// Vertices and fan-triangulated faces of an OBJ file (1-based or negative indices,
