@@ -314,7 +314,9 @@ mod tests {
         for kind in ShapeKind::ALL {
             let of_kind = |s| {
                 split(s)
-                    .filter(|o| matches!(o.source, ObjectSpec::Procedural { kind: k, .. } if k == kind))
+                    .filter(
+                        |o| matches!(o.source, ObjectSpec::Procedural { kind: k, .. } if k == kind),
+                    )
                     .count()
             };
             assert_eq!(of_kind(Split::Train), 20, "{}", kind.name());
