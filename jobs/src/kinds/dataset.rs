@@ -2,8 +2,8 @@
 //! function behind `capgrasp dataset generate`) in the job's project's folder,
 //! `<data_dir>/projects/<project>/datasets/<name>` (see [`project_dir`]).
 //!
-//! The recipe is given in full: the CLI's default recipe reads the shared mesh library,
-//! which a server does not have. Mesh sources name paths relative to the data folder,
+//! The recipe is given in full (the CLI's default recipe is `Recipe::default_recipe`,
+//! procedural objects only). Mesh sources name paths relative to the data folder,
 //! outside the folders the server keeps itself (uploads, projects' data), so a job can
 //! read only what the operator put there. The generator writes each object
 //! file atomically and resumes a folder made from the same recipe, so a cancelled job
