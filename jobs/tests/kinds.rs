@@ -133,6 +133,15 @@ async fn sample_then_evaluate_store_their_results_with_the_job() {
     assert_eq!(set.job_id.as_deref(), Some(sample.id.to_string().as_str()));
     assert_eq!(set.object_id, w.object_id);
     assert!(!set.partial);
+    // The set keeps the cone it was sampled for, with no constraint to refer to.
+    assert_eq!(set.constraint_id, None);
+    assert_eq!(
+        set.cone,
+        Some(grasp_sets::ConeSnapshot {
+            axis: [0.0, 0.0, -1.0],
+            half_angle_deg: 30.0
+        })
+    );
     let grasps = grasp_sets::grasps_of(w.queue.pool(), set_id).await.unwrap();
     assert!(
         grasps.len() >= 12 && grasps.len() <= 24,

@@ -345,6 +345,7 @@ async fn grasp_set_to_refine(w: &World) -> i64 {
             project_id: project.id,
             object_id: object.id,
             constraint_id: None,
+            cone: None,
             name: "by hand".into(),
             method: "manual".into(),
             params: json!({"cone": {"axis": [0.0, 0.0, -1.0], "half_angle_deg": 30.0}}),

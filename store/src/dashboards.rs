@@ -433,7 +433,8 @@ pub struct SetMetricFilter {
     pub alpha_deg: Option<f64>,
 }
 
-/// Grasp sets of one method at one half-angle (NULL: sets without a constraint).
+/// Grasp sets of one method at one half-angle of the cone they were sampled for
+/// (NULL: sets made without a cone).
 #[derive(Debug, Clone, Serialize, FromRow)]
 pub struct SetMetric {
     pub method: String,
@@ -442,7 +443,12 @@ pub struct SetMetric {
     pub grasps: i64,
     /// Grasps with a known in-cone flag.
     pub with_cone: i64,
+    /// Stored grasps inside their set's cone.
     pub kept: i64,
+    /// The mean over the sets of each set's kept ratio: the one its method reported
+    /// (`params.kept_ratio`: a filter baseline's grasps kept of those sampled), else the
+    /// fraction of its stored grasps inside its cone.
+    pub kept_ratio: Option<f64>,
     /// Grasps with a simulated outcome.
     pub evaluated: i64,
     pub successes: i64,
@@ -452,9 +458,6 @@ pub struct SetMetric {
 }
 
 impl SetMetric {
-    pub fn kept_ratio(&self) -> Option<f64> {
-        (self.with_cone > 0).then(|| self.kept as f64 / self.with_cone as f64)
-    }
     pub fn success_rate(&self) -> Option<f64> {
         (self.evaluated > 0).then(|| self.successes as f64 / self.evaluated as f64)
     }
@@ -469,12 +472,14 @@ pub async fn grasp_set_metrics(
 ) -> Result<Vec<SetMetric>, StoreError> {
     let sql = String::from(
         "WITH sets AS (
-            SELECT s.id, s.method, c.half_angle_deg AS alpha_deg,
+            SELECT s.id, s.method, s.cone_half_angle_deg AS alpha_deg,
                    (SELECT (j.finished_at - j.started_at) / 1000.0 FROM jobs j
-                     WHERE j.id = s.job_id AND j.finished_at IS NOT NULL) AS job_s
-            FROM grasp_sets s LEFT JOIN constraints c ON c.id = s.constraint_id
+                     WHERE j.id = s.job_id AND j.finished_at IS NOT NULL) AS job_s,
+                   COALESCE(CASE WHEN json_type(s.params, '$.kept_ratio') IN ('real', 'integer') THEN json_extract(s.params, '$.kept_ratio') END,
+                            (SELECT AVG(in_cone) FROM grasps WHERE grasp_set_id = s.id)) AS kept_ratio
+            FROM grasp_sets s
             WHERE (?1 IS NULL OR s.project_id = ?1) AND (?2 IS NULL OR s.object_id = ?2)
-              AND (?3 IS NULL OR s.method = ?3) AND (?4 IS NULL OR c.half_angle_deg = ?4)
+              AND (?3 IS NULL OR s.method = ?3) AND (?4 IS NULL OR s.cone_half_angle_deg = ?4)
               AND (?5 IS NULL OR s.project_id IN
                    (SELECT project_id FROM project_members WHERE user_id = ?5))
          )
@@ -482,6 +487,8 @@ pub async fn grasp_set_metrics(
                 COUNT(g.id) AS grasps,
                 COUNT(g.in_cone) AS with_cone,
                 COALESCE(SUM(g.in_cone), 0) AS kept,
+                (SELECT AVG(s2.kept_ratio) FROM sets s2 WHERE s2.method = sets.method
+                   AND s2.alpha_deg IS sets.alpha_deg) AS kept_ratio,
                 COUNT(json_extract(g.sim_outcome, '$.success')) AS evaluated,
                 COALESCE(SUM(json_extract(g.sim_outcome, '$.success') = 1), 0) AS successes,
                 AVG(g.score) AS mean_score,
@@ -609,19 +616,29 @@ pub struct SetRun {
     pub review_reason: Option<String>,
     pub author: Option<String>,
     pub created_at: String,
+    /// The half-angle of the cone the set was sampled for.
     pub alpha_deg: Option<f64>,
     pub job_s: Option<f64>,
     pub with_cone: i64,
     pub kept: i64,
+    /// The kept ratio its method reported (`params.kept_ratio`), when it did.
+    pub method_kept_ratio: Option<f64>,
     pub evaluated: i64,
     pub successes: i64,
+    /// Mean raw score, on the method's own scale (not comparable across methods).
     pub mean_score: Option<f64>,
+    /// Success rate of the best-ranked tenth of the set's evaluated grasps (at least
+    /// one), ranked by the set's own scores: comparable across methods.
+    pub top_success: Option<f64>,
     pub annotations: i64,
 }
 
 impl SetRun {
+    /// The method's own kept ratio (a filter baseline: grasps kept of those sampled),
+    /// else the fraction of the stored grasps inside the set's cone.
     pub fn kept_ratio(&self) -> Option<f64> {
-        (self.with_cone > 0).then(|| self.kept as f64 / self.with_cone as f64)
+        self.method_kept_ratio
+            .or_else(|| (self.with_cone > 0).then(|| self.kept as f64 / self.with_cone as f64))
     }
     pub fn success_rate(&self) -> Option<f64> {
         (self.evaluated > 0).then(|| self.successes as f64 / self.evaluated as f64)
@@ -631,22 +648,29 @@ impl SetRun {
 const SET_SELECT: &str =
     "SELECT s.id, s.project_id, p.name AS project, s.object_id, o.name AS object,
         s.name, s.method, s.params, s.job_id, s.partial, s.grasp_count, s.review_state,
-        s.review_reason, u.username AS author, s.created_at, c.half_angle_deg AS alpha_deg,
+        s.review_reason, u.username AS author, s.created_at, s.cone_half_angle_deg AS alpha_deg,
         (SELECT (j.finished_at - j.started_at) / 1000.0 FROM jobs j
           WHERE j.id = s.job_id AND j.finished_at IS NOT NULL) AS job_s,
         (SELECT COUNT(in_cone) FROM grasps WHERE grasp_set_id = s.id) AS with_cone,
         (SELECT COALESCE(SUM(in_cone), 0) FROM grasps WHERE grasp_set_id = s.id) AS kept,
+        CASE WHEN json_type(s.params, '$.kept_ratio') IN ('real', 'integer') THEN json_extract(s.params, '$.kept_ratio') END AS method_kept_ratio,
         (SELECT COUNT(json_extract(sim_outcome, '$.success')) FROM grasps
           WHERE grasp_set_id = s.id) AS evaluated,
         (SELECT COALESCE(SUM(json_extract(sim_outcome, '$.success') = 1), 0) FROM grasps
           WHERE grasp_set_id = s.id) AS successes,
         (SELECT AVG(score) FROM grasps WHERE grasp_set_id = s.id) AS mean_score,
+        (SELECT AVG(ok) FROM (
+            SELECT COALESCE(json_extract(sim_outcome, '$.success') = 1, 0) AS ok,
+                   ROW_NUMBER() OVER (ORDER BY score DESC NULLS LAST, idx) AS place,
+                   COUNT(*) OVER () AS evaluated
+            FROM grasps WHERE grasp_set_id = s.id
+              AND json_extract(sim_outcome, '$.success') IS NOT NULL)
+          WHERE place <= MAX(1, (evaluated + 9) / 10)) AS top_success,
         (SELECT COUNT(*) FROM annotations a JOIN grasps g ON g.id = a.grasp_id
           WHERE g.grasp_set_id = s.id) AS annotations
     FROM grasp_sets s
     JOIN projects p ON p.id = s.project_id
     JOIN objects o ON o.id = s.object_id
-    LEFT JOIN constraints c ON c.id = s.constraint_id
     LEFT JOIN users u ON u.id = s.created_by";
 
 #[derive(Debug, Clone, Default)]

@@ -49,10 +49,39 @@ pub struct GraspSet {
     pub created_by: Option<i64>,
     pub created_at: String,
     pub updated_at: String,
+    /// The cone the set was sampled for, as it was then (kept when its constraint is
+    /// edited or deleted later); `null` for sets made without one.
+    #[sqlx(json(nullable))]
+    pub cone: Option<ConeSnapshot>,
+}
+
+/// An approach cone as a grasp set recorded it: unit axis in the object's frame and
+/// half-angle in degrees.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct ConeSnapshot {
+    pub axis: [f64; 3],
+    pub half_angle_deg: f64,
+}
+
+impl ConeSnapshot {
+    pub fn of(cone: &Cone) -> Self {
+        let a = cone.axis();
+        Self {
+            axis: [a.x, a.y, a.z],
+            half_angle_deg: cone.half_angle_deg(),
+        }
+    }
+
+    pub fn cone(&self) -> Result<Cone, StoreError> {
+        crate::constraints::checked_cone(self.axis, self.half_angle_deg)
+    }
 }
 
 const SET_COLUMNS: &str = "id, project_id, object_id, constraint_id, name, method, params, job_id, \
-    partial, grasp_count, review_state, review_reason, created_by, created_at, updated_at";
+    partial, grasp_count, review_state, review_reason, created_by, created_at, updated_at, \
+    CASE WHEN cone_half_angle_deg IS NULL THEN NULL ELSE json_object( \
+        'axis', json_array(cone_axis_x, cone_axis_y, cone_axis_z), \
+        'half_angle_deg', cone_half_angle_deg) END AS cone";
 
 /// A stored grasp: pose `{q: [w,x,y,z], p: [x,y,z]}` in the object's frame.
 #[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
@@ -101,7 +130,7 @@ impl FromRow<'_, SqliteRow> for GraspRecord {
 const GRASP_COLUMNS: &str = "id, grasp_set_id, idx, qw, qx, qy, qz, px, py, pz, score, in_cone, cone_angle_deg, sim_outcome";
 
 /// A grasp to store. `in_cone` / `cone_angle_deg` left as None are computed from the
-/// set's constraint when it has one.
+/// set's cone snapshot when it has one.
 #[derive(Debug, Clone, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct NewGrasp {
     /// Rotation quaternion w, x, y, z (normalised on input).
@@ -143,6 +172,9 @@ pub struct NewGraspSet {
     pub project_id: i64,
     pub object_id: i64,
     pub constraint_id: Option<i64>,
+    /// The cone the grasps were made for. None with a `constraint_id`: the constraint's
+    /// cone at insertion is recorded.
+    pub cone: Option<Cone>,
     pub name: String,
     pub method: String,
     pub params: serde_json::Value,
@@ -216,17 +248,21 @@ pub async fn append_grasps(
     grasp_set_id: i64,
     grasps: &[NewGrasp],
 ) -> Result<Vec<i64>, StoreError> {
-    let (constraint_id, next_idx): (Option<i64>, i64) = sqlx::query_as(
-        "SELECT s.constraint_id, COALESCE((SELECT MAX(idx) + 1 FROM grasps WHERE grasp_set_id = s.id), 0)
+    type SetCone = (Option<f64>, Option<f64>, Option<f64>, Option<f64>, i64);
+    let (x, y, z, deg, next_idx): SetCone = sqlx::query_as(
+        "SELECT s.cone_axis_x, s.cone_axis_y, s.cone_axis_z, s.cone_half_angle_deg,
+                COALESCE((SELECT MAX(idx) + 1 FROM grasps WHERE grasp_set_id = s.id), 0)
          FROM grasp_sets s WHERE s.id = ?",
     )
     .bind(grasp_set_id)
     .fetch_optional(&mut *conn)
     .await?
     .ok_or(StoreError::NotFound("grasp set"))?;
-    let cone = match constraint_id {
-        Some(id) => Some(cone_of(conn, id).await?),
-        None => None,
+    let cone = match (x, y, z, deg) {
+        (Some(x), Some(y), Some(z), Some(deg)) => {
+            Some(crate::constraints::checked_cone([x, y, z], deg)?)
+        }
+        _ => None,
     };
     let mut ids = Vec::with_capacity(grasps.len());
     for (i, g) in grasps.iter().enumerate() {
@@ -286,10 +322,17 @@ pub async fn insert_grasp_set(
             new.method
         )));
     }
+    let cone = match (new.cone, new.constraint_id) {
+        (Some(c), _) => Some(c),
+        (None, Some(id)) => Some(cone_of(conn, id).await?),
+        (None, None) => None,
+    };
+    let snap = cone.as_ref().map(ConeSnapshot::of);
     let id: i64 = sqlx::query_scalar(
         "INSERT INTO grasp_sets (project_id, object_id, constraint_id, name, method, params,
-            job_id, partial, created_by)
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+            job_id, partial, created_by, cone_axis_x, cone_axis_y, cone_axis_z,
+            cone_half_angle_deg)
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
     )
     .bind(new.project_id)
     .bind(new.object_id)
@@ -300,6 +343,10 @@ pub async fn insert_grasp_set(
     .bind(&new.job_id)
     .bind(new.partial)
     .bind(new.created_by)
+    .bind(snap.map(|c| c.axis[0]))
+    .bind(snap.map(|c| c.axis[1]))
+    .bind(snap.map(|c| c.axis[2]))
+    .bind(snap.map(|c| c.half_angle_deg))
     .fetch_one(&mut *conn)
     .await?;
     append_grasps(conn, id, grasps).await?;

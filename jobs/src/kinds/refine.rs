@@ -132,6 +132,7 @@ pub struct Refined {
     project_id: i64,
     object_id: i64,
     constraint_id: Option<i64>,
+    cone: Cone,
     name: String,
     params: Value,
     parent: i64,
@@ -176,12 +177,15 @@ impl Task for ChunkTask<'_> {
     }
 }
 
-/// The cone the set was made for: its stored constraint, else the inline cone that
-/// `sample` records in the set's params.
+/// The cone the set was made for: the snapshot it keeps, else its stored constraint,
+/// else the inline cone its producer recorded in the set's params.
 fn cone_of_set(
     set: &grasp_sets::GraspSet,
     stored: Option<&constraints::Constraint>,
 ) -> Result<Cone, JobFailure> {
+    if let Some(snap) = &set.cone {
+        return snap.cone().map_err(JobFailure::from);
+    }
     if let Some(c) = stored {
         if c.frame != Frame::Object {
             return Err(JobFailure::permanent(format!(
@@ -349,6 +353,7 @@ impl JobKind for Refine {
             project_id: set.project_id,
             object_id: set.object_id,
             constraint_id: set.constraint_id,
+            cone,
             name: p
                 .name
                 .clone()
@@ -384,6 +389,7 @@ impl JobKind for Refine {
             project_id: out.project_id,
             object_id: out.object_id,
             constraint_id: out.constraint_id,
+            cone: Some(out.cone),
             name: out.name,
             method: REFINE_METHOD.into(),
             params: out.params,

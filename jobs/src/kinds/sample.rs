@@ -67,6 +67,7 @@ pub struct Sampled {
     project_id: i64,
     object_id: i64,
     constraint_id: Option<i64>,
+    cone: Cone,
     method: String,
     name: String,
     params: Value,
@@ -172,6 +173,7 @@ impl JobKind for Sample {
             project_id: object.project_id,
             object_id: object.id,
             constraint_id: p.constraint_id,
+            cone,
             method: p.method.clone(),
             name: p
                 .name
@@ -195,6 +197,7 @@ impl JobKind for Sample {
             project_id: out.project_id,
             object_id: out.object_id,
             constraint_id: out.constraint_id,
+            cone: Some(out.cone),
             name: out.name,
             method: out.method,
             params: out.params,

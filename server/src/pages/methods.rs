@@ -317,7 +317,7 @@ async fn points(
                 .await?
                 .into_iter()
                 .map(|m| Point {
-                    kept_ratio: m.kept_ratio(),
+                    kept_ratio: m.kept_ratio,
                     success_rate: m.success_rate(),
                     method: m.method,
                     alpha_deg: m.alpha_deg,

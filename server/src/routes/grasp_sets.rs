@@ -94,6 +94,7 @@ pub async fn create(
             project_id: object.project_id,
             object_id: object.id,
             constraint_id: req.constraint_id,
+            cone: None,
             name: req.name.trim().to_string(),
             method: req.method,
             params,
