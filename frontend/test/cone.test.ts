@@ -6,16 +6,20 @@ import {
 import { quatFromTo, rotate, type Vec3 } from '../src/lib/vec';
 
 describe('half-angle input', () => {
-  it('clamps to 1..180 and parses text', () => {
+  it('parses text in (0, 180]', () => {
     expect(parseHalfAngle('30')).toBe(30);
     expect(parseHalfAngle(' 45.5 ')).toBe(45.5);
-    expect(parseHalfAngle('0')).toBe(1);
-    expect(parseHalfAngle(500)).toBe(180);
+    expect(parseHalfAngle('0.5')).toBe(0.5);
+    expect(parseHalfAngle('180')).toBe(180);
+  });
+  it('rejects out-of-range values instead of clamping them', () => {
+    for (const bad of ['0', '-5', '200', 500]) expect(() => parseHalfAngle(bad)).toThrow(/more than 0 and at most 180/);
   });
   it('rejects what is not a number', () => {
     expect(() => parseHalfAngle('abc')).toThrow(ConeError);
-    expect(() => parseHalfAngle('')).toThrow(/between 1 and 180/);
+    expect(() => parseHalfAngle('')).toThrow(/number of degrees/);
   });
+
 });
 
 describe('cone containment', () => {

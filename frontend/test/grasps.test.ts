@@ -1,5 +1,5 @@
 import { describe, expect, it } from 'vitest';
-import { checkCone, filterGrasps, graspAtSurface, poseMatrix, stepSelection, type GraspView } from '../src/lib/grasps';
+import { checkCone, filterGrasps, graspAtSurface, poseMatrix, sortGrasps, stepSelection, type GraspView } from '../src/lib/grasps';
 import { makeCone } from '../src/lib/cone';
 import { quatFromTo, type QuatWxyz } from '../src/lib/vec';
 
@@ -12,6 +12,23 @@ describe('filterGrasps', () => {
   });
   it('applies top-k after the threshold', () => {
     expect(filterGrasps(grasps, { minScore: 0, topK: 2 }).map((i) => grasps[i].id)).toEqual(['b', 'e']);
+  });
+  it('filters on the per-set rank when asked, whatever the raw scale', () => {
+    const tiny = [g('a', 0.0001), g('b', 0.0006), g('c', 0.0003)];
+    expect(filterGrasps(tiny, { minScore: 0.4, topK: 0 })).toEqual([]);
+    const ranked = tiny.map((x, i) => ({ ...x, rank: [0, 1, 0.5][i] }));
+    expect(filterGrasps(ranked, { minScore: 0.4, topK: 0, scale: 'rank' }).map((i) => ranked[i].id)).toEqual(['b', 'c']);
+  });
+  it('filters by label and by simulated outcome', () => {
+    const mixed: GraspView[] = [
+      { ...g('a', 0.5), label: 'good', simSuccess: true },
+      { ...g('b', 0.6), label: 'bad', simSuccess: false },
+      { ...g('c', 0.7) },
+    ];
+    expect(filterGrasps(mixed, { minScore: 0, topK: 0, label: 'good' }).map((i) => mixed[i].id)).toEqual(['a']);
+    expect(filterGrasps(mixed, { minScore: 0, topK: 0, label: 'none' }).map((i) => mixed[i].id)).toEqual(['c']);
+    expect(filterGrasps(mixed, { minScore: 0, topK: 0, sim: 'failed' }).map((i) => mixed[i].id)).toEqual(['b']);
+    expect(filterGrasps(mixed, { minScore: 0, topK: 0, sim: 'none' }).map((i) => mixed[i].id)).toEqual(['c']);
   });
 });
 
@@ -77,5 +94,23 @@ describe('server grasp shapes', () => {
     expect(simOf(true).success).toBe(true);
     expect(simOf({ success: false, reason: 'slipped while shaking' })).toEqual({ success: false, detail: 'slipped while shaking' });
     expect(simOf('success').success).toBe(true);
+  });
+});
+
+describe('sortGrasps', () => {
+  const gs: GraspView[] = [
+    { ...g('a', 0.2), idx: 0, rank: 0, label: 'bad', simSuccess: false },
+    { ...g('b', 0.9), idx: 1, rank: 1, simSuccess: true },
+    { ...g('c', null), idx: 2, rank: null, label: 'good' },
+    { ...g('d', 0.5), idx: 3, rank: 0.5 },
+  ];
+  const ids = (rows: number[]) => rows.map((i) => gs[i].id);
+  it('orders by any column, missing values last either way', () => {
+    expect(ids(sortGrasps(gs, [0, 1, 2, 3], 'score', true))).toEqual(['b', 'd', 'a', 'c']);
+    expect(ids(sortGrasps(gs, [0, 1, 2, 3], 'score', false))).toEqual(['a', 'd', 'b', 'c']);
+    expect(ids(sortGrasps(gs, [3, 2, 1, 0], 'idx', false))).toEqual(['a', 'b', 'c', 'd']);
+    expect(ids(sortGrasps(gs, [0, 1, 2, 3], 'label', true))).toEqual(['c', 'a', 'b', 'd']);
+    expect(ids(sortGrasps(gs, [0, 1, 2, 3], 'sim', true))).toEqual(['b', 'a', 'c', 'd']);
+    expect(ids(sortGrasps(gs, [0, 1, 2, 3], 'angle', false, (i) => [30, 10, null, 20][i]))).toEqual(['b', 'd', 'a', 'c']);
   });
 });

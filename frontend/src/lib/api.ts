@@ -75,6 +75,8 @@ export interface ObjectMeta {
   has_mesh?: boolean;
   project_id?: Id;
   created_at?: string;
+  /** Metres per file unit, applied at upload. */
+  scale?: number;
   [k: string]: unknown;
 }
 
@@ -129,8 +131,12 @@ export interface GraspSet {
   id: Id;
   object_id: Id;
   method?: string;
+  /** The constraint as it stands now (it may have been edited since sampling). */
   constraint?: { axis: Vec3; half_angle_deg: number } | null;
   constraint_id?: Id | null;
+  /** The cone the set was sampled for, kept when its constraint changes. */
+  cone?: { axis: Vec3; half_angle_deg: number } | null;
+  params?: Record<string, unknown>;
   grasp_count?: number;
   created_at?: string;
   grasps?: ApiGrasp[];
@@ -152,7 +158,7 @@ export interface SampleRequest {
   method: string;
   n: number;
   constraint?: { axis: Vec3; half_angle_deg: number };
-  
+  constraint_id?: Id;
 }
 
 // ---- Client ----
@@ -266,6 +272,11 @@ export class Api {
     if (!res.ok) throw new ApiError(toProblem(res.status, res.headers.get('content-type'), await res.text()));
     return res.arrayBuffer();
   }
+  renameObject(id: Id, name: string): Promise<ObjectMeta> {
+    return this.request('PATCH', `/objects/${encodeURIComponent(String(id))}`, { name });
+  }
+  /** Soft delete: hidden from listings, its grasp sets kept for review history. */
+  deleteObject(id: Id): Promise<void> { return this.request('DELETE', `/objects/${encodeURIComponent(String(id))}`); }
   originalUrl(id: Id): string { return this.url(`/objects/${encodeURIComponent(String(id))}/original`); }
 
   /** Multipart upload through XHR, the only browser API that reports upload progress. */

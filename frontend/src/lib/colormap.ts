@@ -66,3 +66,11 @@ export function simColor(success: boolean | null | undefined): Rgb {
   if (success === false) return [0.9, 0.22, 0.2];
   return [0.55, 0.57, 0.62];
 }
+
+/** Annotation colours: good (green), bad (red), unsure (amber), unlabelled (grey). */
+export function labelColor(label: string | null | undefined): Rgb {
+  if (label === 'good') return [0.3, 0.69, 0.31];
+  if (label === 'bad') return [0.9, 0.22, 0.21];
+  if (label === 'unsure') return [0.98, 0.75, 0.18];
+  return [0.55, 0.57, 0.62];
+}

@@ -22,15 +22,22 @@ export interface NamedCone extends ConeSpec {
 
 export class ConeError extends Error {}
 
-/** Parse and clamp a half-angle typed by a user; rejects what is not a number. */
+/**
+ * Parse a half-angle typed by a user. Out of range or not a number is an error with a
+ * message for the field, never a substitute: the server's cones take (0, 180] degrees.
+ */
 export function parseHalfAngle(text: string | number): number {
   const v = typeof text === 'number' ? text : Number(String(text).trim());
   if (!Number.isFinite(v) || (typeof text === 'string' && text.trim() === '')) {
-    throw new ConeError(`half-angle must be a number of degrees between ${MIN_HALF_ANGLE_DEG} and ${MAX_HALF_ANGLE_DEG}`);
+    throw new ConeError(`half-angle must be a number of degrees, more than 0 and at most ${MAX_HALF_ANGLE_DEG}`);
   }
-  return clampHalfAngle(v);
+  if (!(v > 0 && v <= MAX_HALF_ANGLE_DEG)) {
+    throw new ConeError(`half-angle must be more than 0 and at most ${MAX_HALF_ANGLE_DEG} degrees, not ${v}`);
+  }
+  return v;
 }
 
+/** For the slider preview only, whose range is already 1..180. */
 export const clampHalfAngle = (v: number): number => Math.min(MAX_HALF_ANGLE_DEG, Math.max(MIN_HALF_ANGLE_DEG, v));
 
 export function makeCone(axis: Vec3, halfAngleDeg: number): ConeSpec {

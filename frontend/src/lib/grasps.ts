@@ -8,10 +8,14 @@ export type Label = 'good' | 'bad' | 'unsure';
 
 export interface GraspView {
   id: string | number;
+  /** The grasp's number within its set (sampling order), the same on the dashboards. */
+  idx?: number;
   q: QuatWxyz;
   p: Vec3;
-  /** Discriminator score in [0, 1]; null when the method gave none (hand-placed grasps). */
+  /** The method's raw score, on its own scale; null when it gave none (hand-placed grasps). */
   score: number | null;
+  /** The common scale: rank of the raw score within its set in [0, 1] (see sets.ts). */
+  rank?: number | null;
   /** Simulated outcome when evaluated: true = held the object. */
   simSuccess?: boolean | null;
   simDetail?: string | null;
@@ -19,18 +23,40 @@ export interface GraspView {
   comment?: string | null;
 }
 
+export type ScoreScale = 'rank' | 'raw';
+
 export interface GraspFilter {
+  /** Lowest score kept, on `scale`. */
   minScore: number;
   /** Keep only the k best by score; 0 or less keeps all. */
   topK: number;
+  /** What `minScore` is measured on: the per-set rank (default) or the raw score. */
+  scale?: ScoreScale;
+  /** Keep only grasps with this label ('none': unlabelled); undefined keeps all. */
+  label?: Label | 'none';
+  /** Keep only grasps with this simulated outcome; undefined keeps all. */
+  sim?: 'held' | 'failed' | 'none';
+}
+
+/** The score a grasp is coloured and filtered by on a scale. */
+export function scoreOn(g: GraspView, scale: ScoreScale): number | null {
+  return scale === 'rank' ? g.rank ?? null : g.score;
 }
 
 /** Indices into `grasps` that pass the filter, best score first (unscored grasps last). */
 export function filterGrasps(grasps: readonly GraspView[], f: GraspFilter): number[] {
   const idx: number[] = [];
+  const scale = f.scale ?? 'raw';
   for (let i = 0; i < grasps.length; i++) {
-    const s = grasps[i].score;
-    if (s === null || s >= f.minScore) idx.push(i);
+    const g = grasps[i];
+    const s = scoreOn(g, scale);
+    if (s !== null && s < f.minScore) continue;
+    if (f.label !== undefined && (g.label ?? 'none') !== f.label) continue;
+    if (f.sim !== undefined) {
+      const sim = g.simSuccess === true ? 'held' : g.simSuccess === false ? 'failed' : 'none';
+      if (sim !== f.sim) continue;
+    }
+    idx.push(i);
   }
   idx.sort((a, b) => (grasps[b].score ?? -Infinity) - (grasps[a].score ?? -Infinity) || a - b);
   return f.topK > 0 ? idx.slice(0, f.topK) : idx;
@@ -112,4 +138,38 @@ export function simOf(v: unknown): { success: boolean | null; detail: string | n
     return { success, detail: detail ?? null };
   }
   return { success: null, detail: null };
+}
+
+export type SortKey = 'idx' | 'rank' | 'score' | 'angle' | 'sim' | 'label';
+
+const SIM_ORDER = (g: GraspView): number => (g.simSuccess === true ? 2 : g.simSuccess === false ? 1 : 0);
+const LABEL_ORDER: Record<string, number> = { good: 3, unsure: 2, bad: 1 };
+
+/**
+ * The rows of the grasp list in `key` order (descending when `desc`); missing values
+ * (unscored, not simulated, unlabelled, no cone) always go last, ties by number.
+ */
+export function sortGrasps(
+  grasps: readonly GraspView[], rows: readonly number[], key: SortKey, desc: boolean,
+  angleOf: (i: number) => number | null = () => null,
+): number[] {
+  const value = (i: number): number | null => {
+    const g = grasps[i];
+    switch (key) {
+      case 'idx': return g.idx ?? i;
+      case 'rank': return g.rank ?? null;
+      case 'score': return g.score;
+      case 'angle': return angleOf(i);
+      case 'sim': return g.simSuccess === null || g.simSuccess === undefined ? null : SIM_ORDER(g);
+      case 'label': return g.label ? LABEL_ORDER[g.label] : null;
+    }
+  };
+  const num = (i: number) => grasps[i].idx ?? i;
+  return [...rows].sort((a, b) => {
+    const va = value(a), vb = value(b);
+    if (va === null && vb === null) return num(a) - num(b);
+    if (va === null) return 1;
+    if (vb === null) return -1;
+    return (desc ? vb - va : va - vb) || num(a) - num(b);
+  });
 }
