@@ -6,6 +6,8 @@ import { h } from './ui/dom';
 
 const root = document.getElementById('app')!;
 const api = new Api();
+// `?embed` shows the 3-D view alone (the review page embeds a set this way).
+if (new URLSearchParams(location.search).has('embed')) document.body.classList.add('embed');
 
 async function start(): Promise<void> {
   let user;

@@ -15,7 +15,6 @@ use capgrasp_jobs::{Queue, QueueConfig, WorkerConfig, WorkerPool};
 use capgrasp_store::{BlobStore, Db};
 use tokio::net::TcpListener;
 use tokio::sync::watch;
-use tower_http::services::{ServeDir, ServeFile};
 use tower_http::trace::TraceLayer;
 
 use crate::{idempotency, routes, seed};
@@ -133,8 +132,7 @@ pub fn router(state: AppState) -> Router {
         .layer(DefaultBodyLimit::max(body_limit))
         .fallback(|| async { crate::error::ApiError::not_found("route") });
     let frontend: Router<AppState> = match &state.config.frontend_dir {
-        Some(dir) if dir.join("index.html").is_file() => Router::new()
-            .fallback_service(ServeDir::new(dir).fallback(ServeFile::new(dir.join("index.html")))),
+        Some(dir) if dir.join("index.html").is_file() => crate::frontend::router(dir),
         _ => Router::new().fallback(|| async { (StatusCode::OK, Html(FALLBACK_PAGE)) }),
     };
     Router::new()

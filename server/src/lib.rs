@@ -6,12 +6,14 @@
 //! - [`openapi`]: the generated OpenAPI document and the API page.
 //! - [`seed`]: first-start admin and demo data.
 //! - [`pages`]: the server-rendered dashboards under `/dash` (methods, runs, review).
+//! - [`frontend`]: the built workbench at `/`, compressed, with its cache policy.
 
 pub mod app;
 pub mod auth;
 pub mod cli;
 pub mod error;
 pub mod extract;
+pub mod frontend;
 pub mod idempotency;
 pub mod openapi;
 pub mod pages;

@@ -230,7 +230,7 @@ test('stored grasps are drawn, filtered, picked by click, annotated with undo/re
   const grasps = Array.from({ length: 40 }, (_, i) => ({ ...graspTowards(centre, i * 2, i * 0.7), score: Math.round((0.98 - i * 0.02) * 1000) / 1000 }));
   const expectedIn = grasps.filter((_, i) => i * 2 <= 40).length;
   const aboveHalf = grasps.filter((g) => g.score >= 0.51).length;
-  const best = grasps[0].score.toFixed(3);
+  const best = grasps[0].score;
   const created = await server.api('POST', '/grasp-sets', { object_id: obj.id, constraint_id: cone.id, name: 'e2e fixture', method: 'import', grasps });
   assert.equal(created.status, 201, created.text);
   state.fixtureSet = created.json;
@@ -249,7 +249,8 @@ test('stored grasps are drawn, filtered, picked by click, annotated with undo/re
   await page.screenshot({ path: shot('05-grasps') });
   if (process.env.CAPGRASP_E2E_DOC_IMAGE) fs.copyFileSync(shot('05-grasps'), path.resolve(REPO, process.env.CAPGRASP_E2E_DOC_IMAGE));
 
-  // Score threshold 0.51 keeps those scored at least that.
+  // Score threshold 0.51 on the method's raw scale keeps those scored at least that.
+  await page.selectOption(byTestId('score-scale'), 'raw');
   await page.$eval(byTestId('score-threshold'), (el) => { el.value = '0.51'; el.dispatchEvent(new Event('input', { bubbles: true })); });
   await page.waitForFunction((n) => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === n, aboveHalf);
   // Top-k 1 shows the best only; find it on the canvas by what it adds and click it.
@@ -274,7 +275,7 @@ test('stored grasps are drawn, filtered, picked by click, annotated with undo/re
   const pick = hits[Math.floor(hits.length / 2)];
   await page.mouse.click(box.x + ((pick % W) + 0.5) * (box.width / W), box.y + (Math.floor(pick / W) + 0.5) * (box.height / H));
   await page.waitForSelector(byTestId('grasp-details'));
-  assert.equal(await page.textContent(byTestId('grasp-score')), best);
+  assert.equal(Number(await page.textContent(byTestId('grasp-score'))), best);
   assert.match(await page.textContent(byTestId('grasp-cone')), /° · (inside|outside)/);
 
   // Label it bad with a comment (b), undo, redo.
@@ -298,7 +299,7 @@ test('stored grasps are drawn, filtered, picked by click, annotated with undo/re
   await page.waitForFunction(() => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === 40);
   await page.keyboard.press('ArrowRight');
   await page.waitForSelector(byTestId('grasp-details'));
-  assert.equal(await page.textContent(byTestId('grasp-score')), best);
+  assert.equal(Number(await page.textContent(byTestId('grasp-score'))), best);
   assert.equal(await page.textContent(byTestId('grasp-label')), 'bad');
   assert.equal(await page.inputValue(byTestId('annotation-comment')), 'fingers straddle the rim');
   const stored = await server.api('GET', `/annotations?grasp_set_id=${created.json.id}`);

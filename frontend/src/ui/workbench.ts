@@ -7,30 +7,36 @@ import { STLLoader } from 'three/examples/jsm/loaders/STLLoader.js';
 import { PLYLoader } from 'three/examples/jsm/loaders/PLYLoader.js';
 import { mergeGeometries } from 'three/examples/jsm/utils/BufferGeometryUtils.js';
 import {
-  Api, isTerminal, parseJobEvent,
+  Api, ApiError, isTerminal, parseJobEvent,
   type Annotation, type AnnotationLabel, type ApiGrasp, type Constraint, type GraspSet, type Job, type JobEvent, type ObjectMeta, type User,
 } from '../lib/api';
 import {
   axisFromSurfacePoint, clampHalfAngle, DEFAULT_HALF_ANGLE_DEG, describeCone, makeCone, parseHalfAngle,
   TOP_DOWN_AXIS, type NamedCone,
 } from '../lib/cone';
-import { checkCone, filterGrasps, graspAtSurface, poseOf, simOf, stepSelection, type GraspView, type Label } from '../lib/grasps';
+import { checkCone, filterGrasps, graspAtSurface, poseOf, scoreOn, simOf, stepSelection, type GraspView, type Label, type ScoreScale } from '../lib/grasps';
+import { human, rankScores, samplingSummary, setCone } from '../lib/sets';
 import { actionFor, SHORTCUTS } from '../lib/keys';
 import { UndoStack } from '../lib/undo';
 import { METHOD_FAMILIES, methodName, REFINEMENTS, type Refinement } from '../lib/methods';
 import { diagonal } from '../lib/cloud';
-import { scoreColor, simColor } from '../lib/colormap';
+import { labelColor, scoreColor, simColor } from '../lib/colormap';
 import { approachOf } from '../lib/cone';
 import { quatFromTo, type Vec3 } from '../lib/vec';
 import { parseInWorker, type LoadedCloud } from '../workers/protocol';
+import { parseScale, problemField } from '../lib/forms';
 import type { Id } from '../lib/api';
 import { Viewer, type ColorMode, type ViewPreset } from '../viewer/viewer';
 import { clear, fmt, h } from './dom';
+import { GraspList } from './grasp-list';
 
 const UPLOAD_TYPES = '.ply,.pcd,.obj,.stl,.xyz';
 
 
 interface ConeEntry extends NamedCone { key: string }
+
+/** Names the workbench gives cones after how their axis was set. */
+const AUTO_CONE_NAME = /^(top-down|picked|picked point|view direction|principal axis \d)( \d+)?$/;
 
 export class Workbench {
   private readonly viewer: Viewer;
@@ -47,6 +53,7 @@ export class Workbench {
   private visible: number[] = [];
   private selected: number | null = null;
   private minScore = 0;
+  private listFilter: { label?: Label | 'none'; sim?: 'held' | 'failed' | 'none' } = {};
   private topK = 0;
   private pickMode: 'none' | 'cone' = 'none';
   private nextConeKey = 1;
@@ -61,12 +68,19 @@ export class Workbench {
     uploadError: h('div', { class: 'error', role: 'alert', testid: 'upload-error' }),
     uploadStatus: h('div', { class: 'small muted', testid: 'upload-status' }),
     objectInfo: h('div', { class: 'small muted', testid: 'object-info' }),
+    objectName: h('input', { type: 'text', id: 'object-name', testid: 'object-name', 'aria-describedby': 'object-error' }),
+    objectRename: h('button', { testid: 'object-rename' }, 'Rename'),
+    objectDelete: h('button', { testid: 'object-delete', title: 'Hide the object from the list; its grasp sets stay for review' }, 'Delete'),
+    objectError: h('div', { class: 'error', role: 'alert', id: 'object-error', testid: 'object-error' }),
+    objectTools: h('div', { testid: 'object-tools' }),
     coneList: h('ul', { class: 'list', testid: 'cone-list' }),
     coneName: h('input', { type: 'text', testid: 'cone-name', placeholder: 'name' }),
-    coneSlider: h('input', { type: 'range', min: 1, max: 180, step: 1, value: DEFAULT_HALF_ANGLE_DEG, testid: 'cone-angle-slider' }),
-    coneNumber: h('input', { type: 'number', min: 1, max: 180, step: 0.5, value: DEFAULT_HALF_ANGLE_DEG, testid: 'cone-angle' }),
+    coneSlider: h('input', { type: 'range', min: 1, max: 180, step: 1, value: DEFAULT_HALF_ANGLE_DEG, testid: 'cone-angle-slider', 'aria-label': 'half-angle in degrees' }),
+    coneNumber: h('input', { type: 'number', min: 0.5, max: 180, step: 0.5, value: DEFAULT_HALF_ANGLE_DEG, id: 'cone-angle', testid: 'cone-angle' }),
     coneAxis: h('div', { class: 'small muted', testid: 'cone-axis' }),
     coneError: h('div', { class: 'error', role: 'alert', testid: 'cone-error' }),
+    coneAngleError: h('div', { class: 'error', role: 'alert', id: 'cone-angle-error', testid: 'cone-angle-error' }),
+    scaleError: h('div', { class: 'error', role: 'alert', id: 'upload-scale-error', testid: 'upload-scale-error' }),
     pickBtn: h('button', { testid: 'cone-pick', title: 'Click a point on the object: the gripper comes in through it' }, 'Pick point'),
     gizmoBtn: h('button', { testid: 'cone-gizmo', title: 'Turn the cone with a rotate gizmo' }, 'Rotate'),
     method: h('select', { testid: 'sample-method' }),
@@ -83,7 +97,10 @@ export class Workbench {
     topK: h('input', { type: 'number', min: 0, max: 10000, step: 1, value: 0, testid: 'top-k', title: '0 = all' }),
     graspCount: h('div', { class: 'small muted', testid: 'grasp-count' }),
     evalBtn: h('button', { testid: 'evaluate-run', title: 'Simulate every grasp of this set' }, 'Simulate set'),
-    graspColor: h('select', { testid: 'grasp-color' }, h('option', { value: 'score' }, 'score'), h('option', { value: 'sim' }, 'simulation')),
+    graspColor: h('select', { id: 'grasp-color', testid: 'grasp-color' }, h('option', { value: 'score' }, 'score'), h('option', { value: 'sim' }, 'simulation'), h('option', { value: 'label' }, 'label')),
+    scoreScale: h('select', { testid: 'score-scale', title: 'Methods score on their own scales; the rank in the set compares across methods' },
+      h('option', { value: 'rank' }, 'rank in set (0 worst, 1 best)'), h('option', { value: 'raw' }, "method's raw score")),
+    setSummary: h('div', { class: 'small muted', testid: 'set-summary' }),
     simSummary: h('div', { class: 'small muted', testid: 'sim-summary' }),
     inspector: h('div', { testid: 'inspector' }),
     hand: h('div', { testid: 'hand-panel' }),
@@ -93,6 +110,12 @@ export class Workbench {
     viewport: h('div', { class: 'viewport', testid: 'viewport' }),
     hint: h('div', { class: 'overlay-hint' }, 'Drag: orbit · right-drag: pan · wheel: zoom to cursor · click a grasp to inspect'),
   };
+
+  private readonly list = new GraspList({
+    select: (i) => this.select(i),
+    hover: (i) => this.viewer.showHover(i),
+    filterChanged: (f) => { this.listFilter = f; this.applyFilter(); },
+  });
 
   constructor(private readonly root: HTMLElement, private readonly api: Api, private readonly user: User, private readonly onLogout: () => void) {
     this.undo = new UndoStack(200, () => this.refreshUndo());
@@ -117,11 +140,21 @@ export class Workbench {
       e.refinement.disabled = !METHOD_FAMILIES.find((m) => m.id === e.method.value)?.refinable;
     });
     e.uploadError.hidden = true; e.coneError.hidden = true; e.jobError.hidden = true;
+    e.coneAngleError.hidden = true; e.scaleError.hidden = true; e.objectError.hidden = true; e.objectTools.hidden = true;
+    e.objectTools.append(
+      h('div', { class: 'row' }, h('label', { for: 'object-name' }, 'Name'), e.objectName, e.objectRename, e.objectDelete),
+      e.objectError);
+    e.objectRename.addEventListener('click', () => void this.renameObject());
+    e.objectName.addEventListener('keydown', (ev) => { if ((ev as KeyboardEvent).key === 'Enter') void this.renameObject(); });
+    e.objectName.addEventListener('input', () => this.clearFieldError(e.objectName, e.objectError));
+    e.objectDelete.addEventListener('click', () => void this.deleteObject());
+    e.coneNumber.setAttribute('aria-describedby', 'cone-angle-error');
     e.uploadProgress.hidden = true; e.jobProgress.hidden = true; e.cancelBtn.hidden = true;
 
     const fileInput = h('input', { type: 'file', accept: UPLOAD_TYPES, testid: 'upload-input', hidden: true });
     fileInput.addEventListener('change', () => { const f = fileInput.files?.[0]; if (f) void this.upload(f); fileInput.value = ''; });
-    const scale = h('input', { type: 'number', min: 0, step: 'any', value: 1, testid: 'upload-scale', title: 'metres per file unit' }) as HTMLInputElement;
+    const scale = h('input', { type: 'number', min: 0, step: 'any', value: 1, testid: 'upload-scale', title: 'metres per file unit', 'aria-describedby': 'upload-scale-error' }) as HTMLInputElement;
+    scale.addEventListener('input', () => this.clearFieldError(scale, e.scaleError));
     this.uploadScale = scale;
     const drop = h('div', { class: 'drop', testid: 'drop-zone', tabindex: 0 }, 'Drop a scan here (PLY, PCD, OBJ, STL, XYZ) or click to choose');
     drop.addEventListener('click', () => fileInput.click());
@@ -144,7 +177,14 @@ export class Workbench {
     const viewBtns = (['front', 'top', 'side', 'camera'] as ViewPreset[]).map((v) =>
       h('button', { testid: `view-${v}`, onclick: () => this.viewer.setView(v) }, v[0].toUpperCase() + v.slice(1)));
     const reset = h('button', { testid: 'view-reset', title: 'r', onclick: () => this.viewer.resetView() }, 'Reset');
-    e.viewport.append(h('div', { class: 'viewbar' }, ...viewBtns, reset), e.hint);
+    const spin = h('button', { testid: 'view-spin', title: 'Turn the view around the object', 'aria-pressed': 'false' }, 'Spin');
+    spin.addEventListener('click', () => {
+      const on = !this.viewer.spinning;
+      this.viewer.setSpinning(on);
+      spin.classList.toggle('on', on);
+      spin.setAttribute('aria-pressed', String(on));
+    });
+    e.viewport.append(h('div', { class: 'viewbar' }, ...viewBtns, reset, spin), e.hint);
 
     const colorSel = h('select', { testid: 'color-mode' },
       h('option', { value: 'height' }, 'height'), h('option', { value: 'normal' }, 'normal'), h('option', { value: 'plain' }, 'plain'));
@@ -173,32 +213,46 @@ export class Workbench {
     e.threshold.addEventListener('input', () => { this.minScore = Number(e.threshold.value); this.applyFilter(); });
     e.topK.addEventListener('change', () => { this.topK = Math.max(0, Math.floor(Number(e.topK.value) || 0)); this.applyFilter(); });
     e.graspColor.addEventListener('change', () => this.applyFilter());
+    e.scoreScale.addEventListener('change', () => this.applyFilter());
     e.undoBtn.addEventListener('click', () => void this.doUndo());
     e.redoBtn.addEventListener('click', () => void this.doRedo());
 
-    const sidebar = h('aside', { class: 'sidebar' },
-      h('section', {},
-        h('h2', {}, 'Objects'),
+    // Sections fold; the running job and the current set's summary stay in view above them.
+    const panel = (title: string, key: string, ...children: (Node | string | null)[]) => {
+      const d = h('details', { class: 'panel', open: true, testid: `panel-${key}` }, h('summary', {}, h('h2', {}, title)), ...children);
+      return d;
+    };
+    // Every input gets a label tied to it (for=id).
+    const field = (label: string, input: HTMLElement, ...after: (Node | string)[]) => {
+      if (!input.id) input.id = `f-${input.dataset.testid ?? label.toLowerCase().replace(/\W+/g, '-')}`;
+      return h('div', { class: 'row' }, h('label', { for: input.id }, label), ...(input instanceof HTMLInputElement && input.type === 'range' ? [h('div', { class: 'grow' }, input)] : [input]), ...after);
+    };
+    const status = h('div', { class: 'status-strip', testid: 'status-strip', 'aria-live': 'polite' },
+      e.jobProgress, h('div', { class: 'row' }, h('div', { class: 'grow' }, e.jobStatus), e.cancelBtn), e.jobError,
+      e.setSummary, e.graspCount, e.simSummary);
+    const sidebar = h('aside', { class: 'sidebar', 'aria-label': 'Objects, cones, sampling and grasps' },
+      status,
+      panel('Objects', 'objects',
         drop, fileInput,
-        h('div', { class: 'row' }, h('label', {}, 'Scale'), scale, h('span', { class: 'small muted' }, 'm per unit')),
+        field('Scale', scale, h('span', { class: 'small muted' }, 'm per unit')),
+        e.scaleError,
         e.uploadProgress, e.uploadStatus, e.uploadError,
-        e.objectList, e.objectInfo),
-      h('section', {},
-        h('h2', {}, 'Display'),
-        h('div', { class: 'row' }, h('label', {}, 'Colour by'), colorSel),
-        h('div', { class: 'row' }, h('label', {}, 'Point size'), h('div', { class: 'grow' }, size)),
+        e.objectList, e.objectInfo, e.objectTools),
+      panel('Display', 'display',
+        field('Colour by', colorSel),
+        field('Point size', size),
         h('div', { class: 'row' },
           h('label', { class: 'small' }, pointsToggle, ' points'),
           h('label', { class: 'small' }, meshToggle, ' mesh'),
           h('label', { class: 'small' }, gridToggle, ' grid & axes'))),
-      h('section', {},
-        h('h2', {}, 'Approach cones'),
+      panel('Approach cones', 'cones',
         h('div', { class: 'row' },
           h('button', { testid: 'cone-add', onclick: () => void this.addCone(TOP_DOWN_AXIS, 'top-down') }, '+ Cone'),
           h('button', { testid: 'cone-delete', onclick: () => void this.deleteCone() }, 'Delete')),
         e.coneList,
-        h('div', { class: 'row' }, h('label', {}, 'Name'), e.coneName),
-        h('div', { class: 'row' }, h('label', {}, 'Half-angle'), h('div', { class: 'grow' }, e.coneSlider), e.coneNumber, '°'),
+        field('Name', e.coneName),
+        h('div', { class: 'row' }, h('label', { for: 'cone-angle' }, 'Half-angle'), h('div', { class: 'grow' }, e.coneSlider), e.coneNumber, '°'),
+        e.coneAngleError,
         e.coneAxis,
         h('div', { class: 'row' }, e.pickBtn,
           h('button', { testid: 'cone-from-view', title: 'Approach along the current view direction', onclick: () => void this.setConeAxis(this.viewer.viewDirection(), 'view direction') }, 'From view'),
@@ -208,34 +262,34 @@ export class Workbench {
           h('button', { testid: 'preset-top-down', onclick: () => void this.setConeAxis(TOP_DOWN_AXIS, 'top-down') }, 'Top-down'),
           ...[0, 1, 2].map((k) => h('button', { testid: `preset-pc${k + 1}`, title: `principal axis ${k + 1} of the cloud`, onclick: () => void this.presetPca(k) }, `PC${k + 1}`))),
         e.coneError),
-      h('section', {},
-        h('h2', {}, 'Sample'),
-        h('div', { class: 'row' }, h('label', {}, 'Method'), e.method),
-        h('div', { class: 'row' }, h('label', {}, 'Grasps'), e.n),
-        h('div', { class: 'row' }, h('label', {}, 'Refinement'), e.refinement),
-        h('div', { class: 'row' }, e.sampleBtn, e.cancelBtn),
-        e.jobProgress, e.jobStatus, e.jobError),
-      h('section', {},
-        h('h2', {}, 'Grasps'),
-        h('div', { class: 'row' }, h('label', {}, 'Set'), e.setSelect),
-        h('div', { class: 'row' }, h('label', {}, 'Min score'), h('div', { class: 'grow' }, e.threshold), e.thresholdLabel),
-        h('div', { class: 'row' }, h('label', {}, 'Colour by'), e.graspColor),
-        h('div', { class: 'legend', title: 'score 0 (red) to 1 (green); grey: outside the cone' }),
-        h('div', { class: 'row' }, h('label', {}, 'Top-k'), e.topK, h('span', { class: 'small muted' }, '0 = all')),
-        e.graspCount,
-        h('div', { class: 'row' }, e.evalBtn),
-        e.simSummary),
+      panel('Sample', 'sample',
+        field('Method', e.method),
+        field('Grasps', e.n),
+        field('Refinement', e.refinement),
+        h('div', { class: 'row' }, e.sampleBtn)),
+      panel('Grasps', 'grasps',
+        field('Set', e.setSelect),
+        field('Score scale', e.scoreScale),
+        field('Min score', e.threshold, e.thresholdLabel),
+        field('Colour by', e.graspColor),
+        h('div', { class: 'legend', title: 'score 0 (red) to 1 (green) on the chosen scale; grey: outside the cone' }),
+        field('Top-k', e.topK, h('span', { class: 'small muted' }, '0 = all')),
+        h('div', { class: 'row' }, e.evalBtn)),
     );
-    const help = h('section', {}, h('h2', {}, 'Shortcuts'),
+    const help = panel('Shortcuts', 'shortcuts',
       h('div', { class: 'kv small' }, ...SHORTCUTS.flatMap(([k, v]) => [h('div', {}, h('kbd', {}, k)), h('div', {}, v)])));
-    const inspector = h('aside', { class: 'inspector' },
-      h('section', {}, h('h2', {}, 'Grasp'), e.inspector),
-      h('section', {}, h('h2', {}, 'Add a grasp by hand'), e.hand),
+    help.open = false;
+    const inspector = h('aside', { class: 'inspector', 'aria-label': 'The selected grasp and the grasp list' },
+      panel('Grasp', 'grasp', e.inspector),
+      panel('Grasp list', 'list', this.list.element),
+      panel('Add a grasp by hand', 'hand', e.hand),
       help);
     const topbar = h('header', { class: 'topbar' },
       h('span', { class: 'brand' }, 'capgrasp'),
       h('span', { class: 'muted', testid: 'object-title' }, ''),
       h('span', { class: 'spacer' }),
+      this.dashLink,
+      h('a', { href: '/api/docs', testid: 'link-api', title: 'REST API reference' }, 'API'),
       e.undoBtn, e.redoBtn,
       h('span', { class: 'muted', testid: 'user' }, this.user.username ?? ''),
       h('button', { testid: 'logout', onclick: () => void this.logout() }, 'Sign out'));
@@ -245,6 +299,9 @@ export class Workbench {
     this.refreshUndo();
     this.renderCones();
   }
+
+  /** The dashboards, at the current set's review page when one is open. */
+  private readonly dashLink = h('a', { href: '/dash/methods', testid: 'link-dash', title: 'Dashboards: methods, runs, review' }, 'Dashboards');
 
   private uploadScale!: HTMLInputElement;
   private pointSize!: HTMLInputElement;
@@ -264,6 +321,18 @@ export class Workbench {
   private showError(box: HTMLElement, e: unknown): void {
     box.textContent = e instanceof Error ? e.message : String(e);
     box.hidden = false;
+  }
+
+  /** A message next to a field; what was typed stays in it. */
+  private showFieldError(input: HTMLElement, box: HTMLElement, e: unknown): void {
+    this.showError(box, e);
+    input.setAttribute('aria-invalid', 'true');
+  }
+
+  private clearFieldError(input: HTMLElement, box: HTMLElement): void {
+    box.hidden = true;
+    box.textContent = '';
+    input.removeAttribute('aria-invalid');
   }
 
   private async logout(): Promise<void> {
@@ -318,12 +387,18 @@ export class Workbench {
   private async upload(file: File): Promise<void> {
     const e = this.el;
     e.uploadError.hidden = true;
+    this.clearFieldError(this.uploadScale, e.scaleError);
+    let scale: number;
+    try { scale = parseScale(this.uploadScale.value); } catch (err) {
+      e.uploadStatus.textContent = `${file.name} was not uploaded.`;
+      this.showFieldError(this.uploadScale, e.scaleError, err);
+      return;
+    }
     e.uploadProgress.hidden = false;
     e.uploadProgress.value = 0;
     e.uploadStatus.textContent = `Uploading ${file.name} (${(file.size / 1024).toFixed(0)} KiB)…`;
-    const scale = Number(this.uploadScale.value);
     try {
-      const meta = await this.api.upload(file, { name: file.name.replace(/\.[^.]+$/, ''), scale: Number.isFinite(scale) && scale > 0 ? scale : undefined }, (f) => {
+      const meta = await this.api.upload(file, { name: file.name.replace(/\.[^.]+$/, ''), scale }, (f) => {
         e.uploadProgress.value = f;
         if (f >= 1) e.uploadStatus.textContent = `Processing ${file.name}…`;
       });
@@ -332,7 +407,8 @@ export class Workbench {
       location.hash = `#/objects/${meta.id}`;
     } catch (err) {
       e.uploadStatus.textContent = `Upload of ${file.name} failed.`;
-      this.showError(e.uploadError, err);
+      if (err instanceof ApiError && problemField(err.problem, ['scale'])) this.showFieldError(this.uploadScale, e.scaleError, err);
+      else this.showError(e.uploadError, err);
     } finally {
       e.uploadProgress.hidden = true;
     }
@@ -357,7 +433,11 @@ export class Workbench {
       this.setPointSize(cloud.count > 300_000 ? 1.5 : cloud.count > 50_000 ? 2 : 4);
       this.el.viewport.dataset.points = String(cloud.count);
       const d = cloud.bounds;
-      this.el.objectInfo.textContent = `${cloud.count.toLocaleString()} points · ${fmt((d.max[0] - d.min[0]) * 100, 1)} × ${fmt((d.max[1] - d.min[1]) * 100, 1)} × ${fmt((d.max[2] - d.min[2]) * 100, 1)} cm · parsed in ${cloud.millis.toFixed(0)} ms`;
+      const scale = typeof meta.scale === 'number' ? `scale ${human(meta.scale, 6)} m per unit · ` : '';
+      this.el.objectInfo.textContent = `${scale}${cloud.count.toLocaleString()} points · ${fmt((d.max[0] - d.min[0]) * 100, 1)} × ${fmt((d.max[1] - d.min[1]) * 100, 1)} × ${fmt((d.max[2] - d.min[2]) * 100, 1)} cm · parsed in ${cloud.millis.toFixed(0)} ms`;
+      this.el.objectName.value = meta.name ?? '';
+      this.el.objectTools.hidden = false;
+      this.armDelete(false);
       (this.root.querySelector('[data-testid=object-title]') as HTMLElement).textContent = meta.name ?? meta.id;
       this.renderObjects();
       void this.loadMesh(meta, seq);
@@ -408,6 +488,61 @@ export class Workbench {
       this.el.viewport.dataset.mesh = '1';
     } catch {
       // A mesh that three's loaders cannot read is still shown as its points.
+    }
+  }
+
+  private async renameObject(): Promise<void> {
+    const o = this.object;
+    const e = this.el;
+    if (!o) return;
+    const name = e.objectName.value.trim();
+    this.clearFieldError(e.objectName, e.objectError);
+    if (!name) { this.showFieldError(e.objectName, e.objectError, new Error('name must not be empty')); return; }
+    if (name === o.name) return;
+    try {
+      const saved = await this.api.renameObject(o.id, name);
+      o.name = saved.name ?? name;
+      (this.root.querySelector('[data-testid=object-title]') as HTMLElement).textContent = o.name;
+      const listed = this.objects.find((x) => String(x.id) === String(o.id));
+      if (listed) listed.name = o.name;
+      this.renderObjects();
+      this.toast(`Renamed to ${o.name}`);
+    } catch (err) {
+      this.showFieldError(e.objectName, e.objectError, err);
+    }
+  }
+
+  private deleteArmed = 0;
+
+  /** The first click arms the button, the second (within 5 s) deletes. */
+  private armDelete(on: boolean): void {
+    clearTimeout(this.deleteArmed);
+    this.deleteArmed = 0;
+    this.el.objectDelete.textContent = on ? 'Click again to delete' : 'Delete';
+    this.el.objectDelete.classList.toggle('danger', on);
+    if (on) this.deleteArmed = window.setTimeout(() => this.armDelete(false), 5000);
+  }
+
+  private async deleteObject(): Promise<void> {
+    const o = this.object;
+    if (!o) return;
+    if (!this.deleteArmed) { this.armDelete(true); return; }
+    this.armDelete(false);
+    try {
+      await this.api.deleteObject(o.id);
+      this.toast(`Deleted ${o.name}`);
+      this.object = null;
+      this.viewer.clearObject();
+      this.el.objectTools.hidden = true;
+      this.el.objectInfo.textContent = '';
+      (this.root.querySelector('[data-testid=object-title]') as HTMLElement).textContent = '';
+      this.cones = []; this.activeCone = null; this.graspSets = []; this.graspSet = null; this.grasps = []; this.selected = null;
+      this.renderCones(); this.applyFilter(); this.renderInspector();
+      clear(this.el.setSelect);
+      await this.refreshObjects();
+      location.hash = this.objects.length ? `#/objects/${this.objects[0].id}` : '#/';
+    } catch (err) {
+      this.showError(this.el.objectError, err);
     }
   }
 
@@ -531,6 +666,7 @@ export class Workbench {
 
   private async editCone(key: string, label: string, before: Partial<NamedCone>, after: Partial<NamedCone>, alreadyApplied = false): Promise<void> {
     this.el.coneError.hidden = true;
+    this.clearFieldError(this.el.coneNumber, this.el.coneAngleError);
     const cmd = {
       label,
       apply: () => this.saveCone(key, after),
@@ -539,6 +675,11 @@ export class Workbench {
     try {
       if (alreadyApplied) { await cmd.apply(); this.undo.record(cmd); } else await this.undo.run(cmd);
     } catch (e) {
+      if (after.halfAngleDeg !== undefined && (!(e instanceof ApiError) || problemField(e.problem, ['half_angle_deg', 'half-angle', 'half_angle']))) {
+        // The typed value stays in the field, with the server's words under it.
+        this.showFieldError(this.el.coneNumber, this.el.coneAngleError, e);
+        return;
+      }
       this.showError(this.el.coneError, e);
       this.renderCones();
     }
@@ -555,7 +696,13 @@ export class Workbench {
     const c = this.cone();
     if (!c) return;
     let v: number;
-    try { v = parseHalfAngle(text); } catch (e) { this.showError(this.el.coneError, e); this.renderCones(); return; }
+    try { v = parseHalfAngle(text); } catch (e) {
+      // Out of range is a message next to the field, not a clamped value.
+      this.el.coneNumber.value = String(text);
+      this.showFieldError(this.el.coneNumber, this.el.coneAngleError, e);
+      return;
+    }
+    this.clearFieldError(this.el.coneNumber, this.el.coneAngleError);
     if (v === c.halfAngleDeg) { this.renderCones(); return; }
     await this.editCone(c.key, `half-angle ${fmt(c.halfAngleDeg, 1)}° → ${fmt(v, 1)}°`, { halfAngleDeg: c.halfAngleDeg }, { halfAngleDeg: v });
   }
@@ -572,7 +719,14 @@ export class Workbench {
     try { spec = makeCone(axis, DEFAULT_HALF_ANGLE_DEG); } catch (e) { this.showError(this.el.coneError, e); return; }
     const c = this.cone();
     if (!c) { await this.addCone(spec.axis, why); return; }
-    await this.editCone(c.key, `cone axis: ${why}`, { axis: c.axis }, { axis: spec.axis });
+    // A cone still named after how its axis was set is renamed with the new axis; a
+    // name a user gave it stays.
+    if (AUTO_CONE_NAME.test(c.name)) {
+      const name = c.name.replace(/ \d+$/, '') === why ? c.name : this.uniqueName(why);
+      await this.editCone(c.key, `cone axis: ${why}`, { axis: c.axis, name: c.name }, { axis: spec.axis, name });
+    } else {
+      await this.editCone(c.key, `cone axis: ${why}`, { axis: c.axis }, { axis: spec.axis });
+    }
   }
 
   private async presetPca(k: number): Promise<void> {
@@ -669,7 +823,8 @@ export class Workbench {
         object_id: this.object.id,
         method: methodName(e.method.value, e.refinement.value as Refinement),
         n,
-        ...(c ? { constraint: { axis: c.axis, half_angle_deg: c.halfAngleDeg } } : {}),
+        // A saved cone is named by id: the set then refers to it and keeps a snapshot.
+        ...(c?.id !== undefined && c.id !== null ? { constraint_id: c.id } : c ? { constraint: { axis: c.axis, half_angle_deg: c.halfAngleDeg } } : {}),
       });
       this.followJob(job, 'Sampling', (result) => {
         const id = (result?.grasp_set_id ?? result?.grasp_set) as Id | undefined;
@@ -787,7 +942,11 @@ export class Workbench {
       this.graspSet = gs;
       this.el.setSelect.value = String(id);
       this.grasps = (gs.grasps ?? []).map((g) => this.toView(g));
+      const ranks = rankScores(this.grasps.map((g) => g.score));
+      this.grasps.forEach((g, i) => { g.rank = ranks[i]; });
       await this.mergeAnnotations(gs);
+      this.dashLink.setAttribute('href', `/dash/review/sets/${encodeURIComponent(String(id))}`);
+      this.dashLink.title = `This set on the dashboards (review, kept ratio, success)`;
       const wanted = `#/objects/${this.object.id}/sets/${id}`;
       if (location.hash !== wanted) history.replaceState(null, '', wanted);
       this.applyFilter();
@@ -803,7 +962,7 @@ export class Workbench {
     const pose = poseOf(g as Record<string, unknown>);
     const sim = simOf(g.sim_outcome ?? g.sim_success);
     return {
-      id: g.id, q: pose.q, p: pose.p,
+      id: g.id, idx: typeof g.idx === 'number' ? g.idx : undefined, q: pose.q, p: pose.p,
       score: typeof g.score === 'number' ? g.score : null,
       simSuccess: sim.success,
       simDetail: sim.detail,
@@ -834,21 +993,23 @@ export class Workbench {
     }
   }
 
-  /** The cone grasps are judged against: the set's own, else the active cone. */
+  /**
+   * The cone grasps are judged against: the one the set was sampled for (its snapshot,
+   * whatever became of the constraint since); a preview while a cone is being edited;
+   * the active cone only for sets made without one.
+   */
   private judgingCone(preview?: { axis: Vec3; halfAngleDeg: number }) {
+    const own = setCone(this.graspSet);
+    if (own) return own;
     if (preview) return preview;
-    const setCone = this.graspSet?.constraint;
-    if (setCone?.axis) return { axis: setCone.axis, halfAngleDeg: setCone.half_angle_deg };
-    const setConeId = this.graspSet?.constraint_id;
-    const saved = setConeId !== undefined && setConeId !== null ? this.cones.find((c) => String(c.id) === String(setConeId)) : undefined;
-    if (saved) return { axis: saved.axis, halfAngleDeg: saved.halfAngleDeg };
     const c = this.cone();
     return c ? { axis: c.axis, halfAngleDeg: c.halfAngleDeg } : null;
   }
 
   private applyFilter(preview?: { axis: Vec3; halfAngleDeg: number }): void {
     this.el.thresholdLabel.textContent = this.minScore.toFixed(2);
-    this.visible = filterGrasps(this.grasps, { minScore: this.minScore, topK: this.topK });
+    const scale = this.el.scoreScale.value as ScoreScale;
+    this.visible = filterGrasps(this.grasps, { minScore: this.minScore, topK: this.topK, scale, ...this.listFilter });
     const cone = this.judgingCone(preview);
     const inCone = (i: number) => {
       const check = checkCone(cone, this.grasps[i].q);
@@ -856,16 +1017,22 @@ export class Workbench {
     };
     if (this.selected !== null && !this.visible.includes(this.selected)) this.selected = null;
     const bySim = this.el.graspColor.value === 'sim';
-    const colorOf = (i: number) => (bySim ? simColor(this.grasps[i].simSuccess) : scoreColor(this.grasps[i].score ?? 0.5));
+    const byLabel = this.el.graspColor.value === 'label';
+    const colorOf = (i: number) => (bySim ? simColor(this.grasps[i].simSuccess) : byLabel ? labelColor(this.grasps[i].label) : scoreColor(scoreOn(this.grasps[i], scale) ?? 0.5));
     this.viewer.setGrasps(this.grasps.length ? { grasps: this.grasps, visible: this.visible, inCone, colorOf, selected: this.selected } : null);
     const nSim = this.grasps.filter((g) => g.simSuccess !== null && g.simSuccess !== undefined).length;
     const nHeld = this.grasps.filter((g) => g.simSuccess === true).length;
     this.el.simSummary.textContent = nSim ? `simulated ${nSim}: ${nHeld} held (${Math.round((100 * nHeld) / nSim)}%)` : '';
     const nIn = this.visible.filter(inCone).length;
+    const own = setCone(this.graspSet);
+    this.el.setSummary.textContent = this.graspSet
+      ? `${samplingSummary(this.graspSet, this.grasps.length).text} · ${own ? `sampled for a ±${human(own.halfAngleDeg, 1)}° cone` : 'no cone recorded'}`
+      : '';
     this.el.graspCount.textContent = this.grasps.length
-      ? `${this.visible.length} of ${this.grasps.length} shown${cone ? ` · ${nIn} in cone, ${this.visible.length - nIn} outside` : ''}`
+      ? `${this.visible.length} of ${this.grasps.length} shown${cone ? ` · ${nIn} in cone, ${this.visible.length - nIn} outside${own ? '' : ' the active cone'}` : ''}`
       : 'No grasps loaded.';
     this.el.viewport.dataset.grasps = String(this.visible.length);
+    this.list.update(this.grasps, this.visible, (i) => checkCone(cone, this.grasps[i].q)?.angleDeg ?? null, this.selected);
     this.el.evalBtn.disabled = !this.graspSet || !!this.currentJob;
   }
 
@@ -874,6 +1041,7 @@ export class Workbench {
   private select(i: number | null): void {
     this.selected = i;
     this.viewer.showSelection(i);
+    this.list.setSelected(i);
     this.renderInspector();
   }
 
@@ -891,8 +1059,9 @@ export class Workbench {
     const rank = this.visible.indexOf(this.selected!) + 1;
     box.append(
       h('div', { class: 'kv small', testid: 'grasp-details' },
-        h('div', {}, 'Grasp'), h('div', { title: g.id }, `#${rank} of ${this.visible.length}`),
-        h('div', {}, 'Score'), h('div', { testid: 'grasp-score' }, g.score === null ? '—' : fmt(g.score, 3)),
+        h('div', {}, 'Grasp'), h('div', { title: `grasp id ${g.id}`, testid: 'grasp-number' }, `#${g.idx ?? this.selected} · ${rank} of ${this.visible.length} shown`),
+        h('div', {}, 'Score'), h('div', { testid: 'grasp-score', title: "the method's raw score, on its own scale" }, g.score === null ? '—' : human(g.score, 4)),
+        h('div', {}, 'Rank in set'), h('div', { testid: 'grasp-rank', title: '0 = the set\'s worst score, 1 = its best' }, g.rank === null || g.rank === undefined ? '—' : fmt(g.rank, 2)),
         h('div', {}, 'Position'), h('div', {}, g.p.map((v) => fmt(v, 4)).join(', ') + ' m'),
         h('div', {}, 'Quaternion'), h('div', {}, g.q.map((v) => fmt(v, 3)).join(', ') + ' (w,x,y,z)'),
         h('div', {}, 'Approach'), h('div', {}, a.map((v) => fmt(v, 3)).join(', ')),
@@ -977,8 +1146,9 @@ export class Workbench {
     const q = quatFromTo([0, 0, 1], approach);
     const centre = this.cloud.centre;
     const start = graspAtSurface(centre, approach, q);
-    // Start outside the object, along the way in, so snapping has room to slide.
-    const back = this.viewer.size * 0.6;
+    // Fingertips just outside the object's bounding sphere, along the way in: snapping
+    // has room to slide and the gripper starts in view next to the object.
+    const back = this.viewer.size * 0.5 + 0.005;
     start.p = [start.p[0] - approach[0] * back, start.p[1] - approach[1] * back, start.p[2] - approach[2] * back];
     this.viewer.setHandGrasp(start, this.handMode);
     this.renderHandPanel();

@@ -46,6 +46,7 @@ export class Viewer {
   private graspsIn: THREE.InstancedMesh | null = null;
   private graspsOut: THREE.InstancedMesh | null = null;
   private readonly selection: THREE.LineSegments;
+  private readonly hover: THREE.LineSegments;
   private readonly handGripper: THREE.Group;
   private drawState: GraspDrawState | null = null;
   private frameRequested = false;
@@ -107,6 +108,11 @@ export class Viewer {
     this.selection.renderOrder = 10;
     this.selection.visible = false;
     this.scene.add(this.selection);
+    this.hover = gripperLines(0x64b5f6);
+    this.hover.renderOrder = 9;
+    this.hover.visible = false;
+    this.hover.matrixAutoUpdate = false;
+    this.scene.add(this.hover);
 
     this.handGripper = new THREE.Group();
     this.handGripper.add(gripperLines(0x4fc3f7));
@@ -116,15 +122,29 @@ export class Viewer {
     new ResizeObserver(() => this.resize()).observe(host);
     this.resize();
     this.renderer.setAnimationLoop(() => {
-      // Damping needs updates while it settles; otherwise render only on demand.
+      // Damping and spinning need updates; otherwise render only on demand.
       if (this.controls.update() || this.frameRequested) {
         this.frameRequested = false;
         this.renderer.render(this.scene, this.camera);
+        // Frames drawn and the last frame's draw calls, for the frame-rate check.
+        this.host.dataset.frames = String(++this.frames);
+        this.host.dataset.drawCalls = String(this.renderer.info.render.calls);
       }
     });
   }
 
   requestRender(): void { this.frameRequested = true; }
+
+  private frames = 0;
+
+  get spinning(): boolean { return this.controls.autoRotate; }
+
+  /** Turn the camera around the object continuously (a turntable). */
+  setSpinning(on: boolean): void {
+    this.controls.autoRotate = on;
+    this.controls.autoRotateSpeed = 6;
+    this.requestRender();
+  }
 
   private resize(): void {
     const w = Math.max(1, this.host.clientWidth), h = Math.max(1, this.host.clientHeight);
@@ -381,6 +401,7 @@ export class Viewer {
     for (const m of [this.graspsIn, this.graspsOut]) if (m) { this.scene.remove(m); m.dispose(); }
     this.graspsIn = this.graspsOut = null;
     this.selection.visible = false;
+    this.hover.visible = false;
     if (!state || state.visible.length === 0) { this.requestRender(); return; }
     const ins = state.visible.filter((i) => state.inCone(i));
     const outs = state.visible.filter((i) => !state.inCone(i));
@@ -410,6 +431,18 @@ export class Viewer {
     if (outs.length) this.graspsOut = make(outs, new THREE.MeshBasicMaterial({ transparent: true, opacity: 0.3, depthWrite: false }));
     this.showSelection(state.selected);
   }
+
+  /** Outline grasp i in blue (the grasp list's row under the pointer); null hides it. */
+  showHover(i: number | null): void {
+    const s = this.drawState;
+    const g = s && i !== null ? s.grasps[i] : undefined;
+    this.hover.visible = !!g;
+    if (g) this.hover.matrix.fromArray(poseMatrix(g.q, g.p) as number[]);
+    this.requestRender();
+  }
+
+  /** Draw calls of the last rendered frame (grippers are instanced: one or two). */
+  get drawCalls(): number { return this.renderer.info.render.calls; }
 
   showSelection(i: number | null): void {
     const s = this.drawState;

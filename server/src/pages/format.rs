@@ -20,6 +20,62 @@ pub fn opt_num3(v: Option<f64>) -> String {
     v.map_or_else(|| "–".into(), num3)
 }
 
+/// A number for people: four significant digits (`29.999999999999996` -> `30`,
+/// `1234.5678` -> `1235`, `0.000612345` -> `0.0006123`), integers as they are.
+pub fn human(v: f64) -> String {
+    if !v.is_finite() {
+        return v.to_string();
+    }
+    if v == v.trunc() && v.abs() < 1e15 {
+        return format!("{}", v as i64);
+    }
+    let digits = 4 - 1 - v.abs().log10().floor() as i32;
+    let rounded = format!("{:.*}", digits.max(0) as usize, v);
+    // Trailing zeros after the point say nothing.
+    let trimmed = if rounded.contains('.') {
+        rounded.trim_end_matches('0').trim_end_matches('.')
+    } else {
+        &rounded
+    };
+    trimmed.to_string()
+}
+
+/// JSON with every non-integer number rounded by [`human`], for showing params.
+pub fn human_json(v: &serde_json::Value) -> String {
+    fn walk(v: &serde_json::Value, out: &mut String) {
+        use serde_json::Value::*;
+        match v {
+            Number(n) if n.is_f64() => out.push_str(&human(n.as_f64().unwrap_or(f64::NAN))),
+            Array(items) => {
+                out.push('[');
+                for (i, x) in items.iter().enumerate() {
+                    if i > 0 {
+                        out.push(',');
+                    }
+                    walk(x, out);
+                }
+                out.push(']');
+            }
+            Object(map) => {
+                out.push('{');
+                for (i, (k, x)) in map.iter().enumerate() {
+                    if i > 0 {
+                        out.push(',');
+                    }
+                    out.push_str(&serde_json::Value::String(k.clone()).to_string());
+                    out.push(':');
+                    walk(x, out);
+                }
+                out.push('}');
+            }
+            other => out.push_str(&other.to_string()),
+        }
+    }
+    let mut out = String::new();
+    walk(v, &mut out);
+    out
+}
+
 /// Seconds as `850 ms`, `12.3 s`, `4 min 05 s` or `1 h 02 min`.
 pub fn duration(seconds: Option<f64>) -> String {
     let Some(s) = seconds.filter(|s| s.is_finite() && *s >= 0.0) else {
@@ -159,6 +215,28 @@ mod tests {
                 ("c", Some(String::new()))
             ]),
             "a=1%202"
+        );
+    }
+}
+
+#[cfg(test)]
+mod human_tests {
+    use super::*;
+
+    #[test]
+    fn numbers_are_rounded_for_people() {
+        assert_eq!(human(29.999999999999996), "30");
+        assert_eq!(human(1234.5678901234567), "1235");
+        assert_eq!(human(0.145), "0.145");
+        assert_eq!(human(0.000612345), "0.0006123");
+        assert_eq!(human(200.0), "200");
+        let shown = human_json(&serde_json::json!({"elapsed_ms": 1234.5678901234567, "n": 200,
+            "cone": {"axis": [0.7071067811865476, 0.0, -0.7071067811865476], "half_angle_deg": 29.999999999999996}}));
+        assert!(!shown.contains("29.99") && !shown.contains("1234.56"), "{shown}");
+        assert_eq!(
+            serde_json::from_str::<serde_json::Value>(&shown).unwrap(),
+            serde_json::json!({"elapsed_ms": 1235, "n": 200,
+                "cone": {"axis": [0.7071, 0, -0.7071], "half_angle_deg": 30}})
         );
     }
 }

@@ -271,6 +271,22 @@ pub struct SetPage {
     annotations: Vec<AnnotationView>,
     annotations_next: Option<String>,
     all_authors_url: String,
+    form: FormEcho,
+}
+
+/// What a refused review form was sent with: the page shows it again, the message next
+/// to the form, so nothing typed is lost.
+#[derive(Debug, Default)]
+pub struct FormEcho {
+    /// The state form's message; empty when it was not refused.
+    pub state_error: String,
+    pub state: String,
+    pub verdict: String,
+    pub comment: String,
+    /// The comment form's message.
+    pub comment_error: String,
+    pub comment_verdict: String,
+    pub comment_text: String,
 }
 
 pub async fn set_page(
@@ -279,9 +295,19 @@ pub async fn set_page(
     ApiPath(id): ApiPath<i64>,
     Query(q): Query<SetQuery>,
 ) -> PageResult<SetPage> {
+    render_set_page(&state, &who, id, q, FormEcho::default()).await
+}
+
+async fn render_set_page(
+    state: &AppState,
+    who: &crate::auth::Principal,
+    id: i64,
+    q: SetQuery,
+    form: FormEcho,
+) -> PageResult<SetPage> {
     let set = dashboards::get_set_run(&state.db, id).await?;
     let role = who
-        .require(&state, set.project_id, Role::Viewer, "grasp set")
+        .require(state, set.project_id, Role::Viewer, "grasp set")
         .await?;
     let reviews_page = page_request(&q.reviews_cursor, &None, 20)?;
     // The set's own project: the reviews list needs no membership filter beyond the check above.
@@ -317,14 +343,22 @@ pub async fn set_page(
         })
         .collect();
     let view = SetView::from(&set);
+    // A refused form keeps the state that was picked in it.
+    let picked = |s: ReviewState| {
+        if form.state.is_empty() {
+            s == set.review_state
+        } else {
+            form.state == review_state_name(s)
+        }
+    };
     Ok(SetPage {
-        nav: Nav::new(&state, &who, "review").await?,
+        nav: Nav::new(state, who, "review").await?,
         reason: set.review_reason.clone().unwrap_or_default(),
         role: role.as_str(),
         can_review: role >= Role::Reviewer,
         states: STATES
             .iter()
-            .map(|(s, label)| (review_state_name(*s), *label, *s == set.review_state))
+            .map(|(s, label)| (review_state_name(*s), *label, picked(*s)))
             .collect(),
         reviews: history
             .items
@@ -367,7 +401,19 @@ pub async fn set_page(
         all_authors_url: base,
         authors,
         set: view,
+        form,
     })
+}
+
+/// The set's page again with a refused form's input and message, as a 422.
+async fn refused(
+    state: &AppState,
+    who: &crate::auth::Principal,
+    id: i64,
+    form: FormEcho,
+) -> PageResult<Response> {
+    let page = render_set_page(state, who, id, SetQuery::default(), form).await?;
+    Ok((axum::http::StatusCode::UNPROCESSABLE_ENTITY, page).into_response())
 }
 
 #[derive(Debug, Deserialize)]
@@ -398,7 +444,18 @@ pub async fn change_state(
         .await?;
     let new_state = parse_state(&f.state)?;
     let verdict = parse_verdict(&f.verdict)?;
-    reviews::create(
+    let echo = |message: String| FormEcho {
+        state_error: message,
+        state: f.state.clone(),
+        verdict: f.verdict.clone(),
+        comment: f.comment.clone(),
+        ..FormEcho::default()
+    };
+    if new_state == ReviewState::Rejected && f.comment.trim().is_empty() {
+        let message = "Write the reason for rejecting this set in the comment.".to_string();
+        return refused(&state, &who, id, echo(message)).await;
+    }
+    match reviews::create(
         &state.db,
         id,
         new_state,
@@ -406,8 +463,14 @@ pub async fn change_state(
         f.comment.trim(),
         who.user.id,
     )
-    .await?;
-    Ok(back_to(id))
+    .await
+    {
+        Ok(_) => Ok(back_to(id)),
+        Err(capgrasp_store::StoreError::Invalid(message)) => {
+            refused(&state, &who, id, echo(message)).await
+        }
+        Err(e) => Err(e.into()),
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -433,9 +496,13 @@ pub async fn comment(
         .await?;
     let verdict = parse_verdict(&f.verdict)?;
     if f.comment.trim().is_empty() && verdict == Verdict::Comment {
-        return Err(PageError(ApiError::unprocessable(
-            "write a comment or pick agree / disagree",
-        )));
+        let echo = FormEcho {
+            comment_error: "Write a comment or pick agree / disagree.".into(),
+            comment_verdict: f.verdict.clone(),
+            comment_text: f.comment.clone(),
+            ..FormEcho::default()
+        };
+        return refused(&state, &who, id, echo).await;
     }
     let keep = set.review_state;
     // Rejected sets keep their reason: a comment on one is recorded without replacing it.

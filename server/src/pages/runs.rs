@@ -101,6 +101,7 @@ pub struct SetView {
     pub grasps: i64,
     pub kept: String,
     pub success: String,
+    pub top_success: String,
     pub score: String,
     pub state: String,
     pub params: String,
@@ -128,9 +129,10 @@ impl From<&SetRun> for SetView {
             grasps: s.grasp_count,
             kept: opt_pct(s.kept_ratio()),
             success: opt_pct(s.success_rate()),
+            top_success: opt_pct(s.top_success),
             score: opt_num3(s.mean_score),
             state: review_state_name(s.review_state).into(),
-            params: short(&s.params, 160),
+            params: short(&format::human_json(&params), 160),
             weights: weights_of(&params).unwrap_or_else(|| "default".into()),
         }
     }
