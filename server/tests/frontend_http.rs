@@ -11,7 +11,8 @@ async fn assets_are_compressed_and_cached_by_their_hash_html_never() {
     let tmp = tempfile::tempdir().unwrap();
     let dist = tmp.path().join("dist");
     std::fs::create_dir_all(dist.join("assets")).unwrap();
-    let index = "<!doctype html><title>capgrasp</title><script src=\"/assets/index-3f2a9c.js\"></script>";
+    let index =
+        "<!doctype html><title>capgrasp</title><script src=\"/assets/index-3f2a9c.js\"></script>";
     std::fs::write(dist.join("index.html"), index).unwrap();
     let js = "export const workbench = 'three.js and friends';\n".repeat(400);
     std::fs::write(dist.join("assets/index-3f2a9c.js"), &js).unwrap();
@@ -48,7 +49,12 @@ async fn assets_are_compressed_and_cached_by_their_hash_html_never() {
     );
     assert_eq!(&body[..2], &[0x1f, 0x8b], "a gzip stream");
 
-    for path in ["/", "/index.html", "/objects/3/sets/4", "/assets/gone-000000.js"] {
+    for path in [
+        "/",
+        "/index.html",
+        "/objects/3/sets/4",
+        "/assets/gone-000000.js",
+    ] {
         let r = get(path).await.unwrap();
         assert_eq!(r.status(), 200, "{path}");
         assert!(

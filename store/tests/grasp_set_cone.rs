@@ -3,11 +3,11 @@
 //! filter baseline's kept ratio is the one its method reported.
 
 use capgrasp_models::{Cone, Grasp};
+use capgrasp_store::PageRequest;
 use capgrasp_store::constraints::{self, ConstraintUpdate, Frame, NewConstraint};
 use capgrasp_store::dashboards::{self, SetMetricFilter, SetRunFilter};
 use capgrasp_store::grasp_sets::{self, ConeSnapshot, NewGrasp, NewGraspSet};
 use capgrasp_store::objects::{self, BoundingBox, NewObject};
-use capgrasp_store::page::PageRequest;
 use capgrasp_store::{Db, Scope};
 
 const ALL: Scope = Scope {
@@ -122,7 +122,11 @@ async fn a_set_keeps_its_cone_when_the_constraint_is_edited_or_deleted() {
         axis: [0.0, 0.0, -1.0],
         half_angle_deg: 30.0,
     };
-    assert_eq!(set.cone, Some(snapshot), "the constraint's cone is recorded");
+    assert_eq!(
+        set.cone,
+        Some(snapshot),
+        "the constraint's cone is recorded"
+    );
     let inside = vec![Some(true), Some(true), Some(true), Some(false)];
     assert_eq!(
         in_cone_flags(&grasp_sets::grasps_of(&f.db, set.id).await.unwrap()),
@@ -220,7 +224,10 @@ async fn a_filter_baselines_kept_ratio_is_its_own() {
         .iter()
         .map(|r| (r.method.clone(), r.kept_ratio()))
         .collect();
-    assert!(ratios.contains(&("manual".into(), Some(0.75))), "{ratios:?}");
+    assert!(
+        ratios.contains(&("manual".into(), Some(0.75))),
+        "{ratios:?}"
+    );
 
     let metrics = dashboards::grasp_set_metrics(&f.db, ALL, &SetMetricFilter::default())
         .await

@@ -1070,7 +1070,7 @@ export class Workbench {
         h('div', {}, 'Label'), h('div', { testid: 'grasp-label' }, g.label ? h('span', { class: `tag ${g.label}` }, g.label) : 'none'),
       ),
     );
-    const comment = h('textarea', { rows: 2, placeholder: 'comment (optional)', testid: 'annotation-comment', style: 'width:100%;margin-top:8px' }) as HTMLTextAreaElement;
+    const comment = h('textarea', { rows: 2, placeholder: 'comment (optional)', 'aria-label': 'comment on the label', testid: 'annotation-comment', style: 'width:100%;margin-top:8px' }) as HTMLTextAreaElement;
     comment.value = g.comment ?? '';
     this.commentBox = comment;
     const btn = (label: Label, key: string) => h('button', {

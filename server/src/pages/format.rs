@@ -230,9 +230,14 @@ mod human_tests {
         assert_eq!(human(0.145), "0.145");
         assert_eq!(human(0.000612345), "0.0006123");
         assert_eq!(human(200.0), "200");
-        let shown = human_json(&serde_json::json!({"elapsed_ms": 1234.5678901234567, "n": 200,
-            "cone": {"axis": [0.7071067811865476, 0.0, -0.7071067811865476], "half_angle_deg": 29.999999999999996}}));
-        assert!(!shown.contains("29.99") && !shown.contains("1234.56"), "{shown}");
+        let shown = human_json(
+            &serde_json::json!({"elapsed_ms": 1234.5678901234567, "n": 200,
+            "cone": {"axis": [0.7071067811865476, 0.0, -0.7071067811865476], "half_angle_deg": 29.999999999999996}}),
+        );
+        assert!(
+            !shown.contains("29.99") && !shown.contains("1234.56"),
+            "{shown}"
+        );
         assert_eq!(
             serde_json::from_str::<serde_json::Value>(&shown).unwrap(),
             serde_json::json!({"elapsed_ms": 1235, "n": 200,
