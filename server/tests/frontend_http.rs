@@ -47,7 +47,7 @@ async fn assets_are_compressed_and_cached_by_their_hash_html_never() {
         body.len(),
         js.len()
     );
-    assert_eq!(&body[..2], &[0x1f, 0x8b], "a gzip stream");
+    assert_eq!(&body[..2], &[0x1f_u8, 0x8b][..], "a gzip stream");
 
     for path in [
         "/",

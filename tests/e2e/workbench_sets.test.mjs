@@ -193,6 +193,7 @@ test("the kept ratio shown for a filter baseline equals its params, in the workb
   const grasps = Array.from({ length: 29 }, (_, i) => ({ ...graspTowards(centre, i, i * 0.9), score: 0.0006 - i * 0.00001 }));
   const set = await createSet({
     object_id: state.object.id, name: 'filtered', method: 'graspnet-filter', grasps,
+    cone: { axis: [0, 0, -1], half_angle_deg: 30 },
     params: { n: 200, kept_ratio: 0.145, cone: { axis: [0, 0, -1], half_angle_deg: 30 } },
   });
   state.filterSet = set;
@@ -241,14 +242,12 @@ test('the grasp list selects the same grasp as a click in 3-D, and the other way
   await page.keyboard.press('Escape');
   await settle(page);
   const one = await canvasPixels(page);
-  await page.fill(byTestId('top-k'), '0');
-  await page.$eval(byTestId('score-threshold'), (el) => { el.value = '1'; el.dispatchEvent(new Event('input', { bubbles: true })); });
-  await page.waitForFunction(() => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === 1);
-  await page.$eval(byTestId('score-threshold'), (el) => { el.value = '1.01'; el.max = '2'; el.dispatchEvent(new Event('input', { bubbles: true })); });
+  // None simulated: the "held" filter shows nothing.
+  await page.selectOption(byTestId('list-sim-filter'), 'held');
   await page.waitForFunction(() => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === 0);
   await settle(page);
   const none = await canvasPixels(page);
-  await page.$eval(byTestId('score-threshold'), (el) => { el.value = '1'; el.max = '1'; el.dispatchEvent(new Event('input', { bubbles: true })); });
+  await page.selectOption(byTestId('list-sim-filter'), '');
   await page.waitForFunction(() => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === 1);
   await settle(page);
   const W = 240, H = 160, hits = [];
@@ -264,7 +263,6 @@ test('the grasp list selects the same grasp as a click in 3-D, and the other way
   assert.equal((await selectedRow.locator('td').first().textContent()).trim(), number);
   assert.equal(number, '29', 'the best-scored grasp is number 29');
   await page.screenshot({ path: shot('21-grasp-list') });
-  await page.$eval(byTestId('score-threshold'), (el) => { el.value = '0'; el.dispatchEvent(new Event('input', { bubbles: true })); });
 
   // Filters by label and by simulated outcome narrow the list and the view together.
   await page.keyboard.press('g');
@@ -346,12 +344,11 @@ test('1,000 grasps are drawn in one or two draw calls; the frame rate of an orbi
   await settle(page, 600);
   // Draw calls of one frame with and without the grasps: the grippers add at most two.
   const callsWith = Number(await page.getAttribute(byTestId('viewport'), 'data-draw-calls'));
-  await page.fill(byTestId('top-k'), '0');
-  await page.$eval(byTestId('score-threshold'), (el) => { el.value = '1.01'; el.max = '2'; el.dispatchEvent(new Event('input', { bubbles: true })); });
+  await page.selectOption(byTestId('list-sim-filter'), 'held');
   await page.waitForFunction(() => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === 0);
   await settle(page, 300);
   const callsWithout = Number(await page.getAttribute(byTestId('viewport'), 'data-draw-calls'));
-  await page.$eval(byTestId('score-threshold'), (el) => { el.value = '0'; el.max = '1'; el.dispatchEvent(new Event('input', { bubbles: true })); });
+  await page.selectOption(byTestId('list-sim-filter'), '');
   await page.waitForFunction(() => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === 1000);
   await settle(page, 300);
   assert.ok(callsWith - callsWithout <= 2 && callsWith > callsWithout, `grippers took ${callsWith - callsWithout} draw calls (${callsWith} with, ${callsWithout} without)`);
@@ -369,10 +366,10 @@ test('1,000 grasps are drawn in one or two draw calls; the frame rate of an orbi
   };
   const withGrasps = await fps();
   await page.screenshot({ path: shot('23-thousand-grasps') });
-  await page.$eval(byTestId('score-threshold'), (el) => { el.value = '1.01'; el.max = '2'; el.dispatchEvent(new Event('input', { bubbles: true })); });
+  await page.selectOption(byTestId('list-sim-filter'), 'held');
   await page.waitForFunction(() => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === 0);
   const without = await fps();
-  await page.$eval(byTestId('score-threshold'), (el) => { el.value = '0'; el.max = '1'; el.dispatchEvent(new Event('input', { bubbles: true })); });
+  await page.selectOption(byTestId('list-sim-filter'), '');
   console.log(`# orbit frame rate at 1400x900 in Chromium's software renderer: ${withGrasps.toFixed(1)} fps with 1,000 grasps, ${without.toFixed(1)} fps without`);
   assert.ok(withGrasps >= MIN_FPS, `${withGrasps.toFixed(1)} fps with 1,000 grasps (${without.toFixed(1)} without); want at least ${MIN_FPS}`);
 });

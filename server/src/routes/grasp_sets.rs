@@ -13,8 +13,8 @@ use axum::routing::get;
 use capgrasp_store::annotations::{self, Annotation};
 use capgrasp_store::constraints::{self, Constraint};
 use capgrasp_store::grasp_sets::{
-    self, GraspRecord, GraspSet, GraspSetFilter, GraspSetUpdate, GraspUpdate, Method, NewGrasp,
-    NewGraspSet, ReviewState,
+    self, ConeSnapshot, GraspRecord, GraspSet, GraspSetFilter, GraspSetUpdate, GraspUpdate, Method,
+    NewGrasp, NewGraspSet, ReviewState,
 };
 use capgrasp_store::{Page, Role, objects};
 use serde::{Deserialize, Serialize};
@@ -52,6 +52,10 @@ pub async fn list_methods(
 pub struct CreateGraspSet {
     pub object_id: i64,
     pub constraint_id: Option<i64>,
+    /// The cone the grasps were made for (an import that knows it); without it the set
+    /// keeps its constraint's cone, if it names one.
+    #[serde(default)]
+    pub cone: Option<ConeSnapshot>,
     #[serde(default)]
     pub name: String,
     /// One of `GET /api/v1/methods` (`manual` for hand-placed grasps).
@@ -84,6 +88,11 @@ pub async fn create(
             "at most {MAX_GRASPS_PER_REQUEST} grasps per request"
         )));
     }
+    let cone = req
+        .cone
+        .map(|c| c.cone())
+        .transpose()
+        .map_err(|e| ApiError::unprocessable(format!("cone: {e}")))?;
     let params = req.params.unwrap_or_else(|| serde_json::json!({}));
     if !params.is_object() {
         return Err(ApiError::unprocessable("params must be a JSON object"));
@@ -94,7 +103,7 @@ pub async fn create(
             project_id: object.project_id,
             object_id: object.id,
             constraint_id: req.constraint_id,
-            cone: None,
+            cone,
             name: req.name.trim().to_string(),
             method: req.method,
             params,
