@@ -12,13 +12,14 @@ use axum::extract::DefaultBodyLimit;
 use axum::http::StatusCode;
 use axum::response::Html;
 use capgrasp_jobs::{Queue, QueueConfig, WorkerConfig, WorkerPool};
-use capgrasp_store::{BlobStore, Db};
+use capgrasp_store::{BlobStore, Db, Durability};
 use tokio::net::TcpListener;
 use tokio::sync::watch;
 use tower_http::services::{ServeDir, ServeFile};
 use tower_http::trace::TraceLayer;
 
-use crate::{idempotency, routes, seed};
+use crate::throttle::{LoginThrottle, LoginThrottleConfig};
+use crate::{auth, idempotency, protect, routes, seed};
 
 /// Everything `capgrasp serve` can be told.
 #[derive(Debug, Clone)]
@@ -44,6 +45,21 @@ pub struct Config {
     pub seed_demo: bool,
     /// How long shutdown waits for in-flight requests and running jobs.
     pub shutdown_grace: Duration,
+    /// Time a client has to send a complete request head, counted from when the server
+    /// starts waiting for it: after the connection opens, and between the requests of a
+    /// keep-alive connection (so it is the idle timeout of those too).
+    pub header_timeout: Duration,
+    /// The longest pause between two chunks of a request body.
+    pub body_idle_timeout: Duration,
+    /// The longest time a whole request body may take.
+    pub body_timeout: Duration,
+    /// How long an Idempotency-Key stays "in flight" without its process renewing it
+    /// (a retry after a crash runs once it has passed).
+    pub idempotency_lease: Duration,
+    /// `synchronous=NORMAL` or `FULL` for the database.
+    pub durability: Durability,
+    /// When failed logins start to be held back.
+    pub login_throttle: LoginThrottleConfig,
 }
 
 impl Config {
@@ -61,6 +77,12 @@ impl Config {
             admin_token: None,
             seed_demo: true,
             shutdown_grace: Duration::from_secs(30),
+            header_timeout: Duration::from_secs(30),
+            body_idle_timeout: Duration::from_secs(30),
+            body_timeout: Duration::from_secs(15 * 60),
+            idempotency_lease: Duration::from_secs(30),
+            durability: Durability::default(),
+            login_throttle: LoginThrottleConfig::default(),
         }
     }
 
@@ -78,6 +100,8 @@ pub struct AppState {
     pub blobs: BlobStore,
     pub queue: Queue,
     pub config: Arc<Config>,
+    /// Failed logins per username and address.
+    pub login_throttle: Arc<LoginThrottle>,
     /// Flips to true when the server begins to stop; long-lived responses (SSE) end.
     pub stopping: watch::Receiver<bool>,
     stop: Arc<watch::Sender<bool>>,
@@ -98,7 +122,7 @@ pub async fn open_state(config: Config) -> anyhow::Result<AppState> {
             config.data_dir.display()
         )
     })?;
-    let db = capgrasp_store::connect(&config.database_url())
+    let db = capgrasp_store::connect_with(&config.database_url(), config.durability)
         .await
         .with_context(|| format!("cannot open the database {}", config.database_url()))?;
     let blobs =
@@ -114,17 +138,20 @@ pub async fn open_state(config: Config) -> anyhow::Result<AppState> {
         db,
         blobs,
         queue,
+        login_throttle: Arc::new(LoginThrottle::new(config.login_throttle.clone())),
         config: Arc::new(config),
         stopping,
         stop: Arc::new(stop),
     })
 }
 
-/// The whole HTTP surface: the API under `/api/v1`, the API page, and the frontend.
+/// The whole HTTP surface: the API under `/api/v1`, the API page, the dashboards and
+/// the frontend, behind the protections every request passes (outermost first):
+/// tracing, security headers, the early 413 on a declared length over the limit, body
+/// timeouts, and the reading of a form's CSRF token for cookie-authenticated posts.
 pub fn router(state: AppState) -> Router {
-    let body_limit = usize::try_from(state.config.max_upload_bytes)
-        .unwrap_or(usize::MAX)
-        .saturating_add(1024 * 1024);
+    let body_limit =
+        usize::try_from(protect::body_limit(state.config.max_upload_bytes)).unwrap_or(usize::MAX);
     let api = routes::api_router()
         .layer(axum::middleware::from_fn_with_state(
             state.clone(),
@@ -140,8 +167,19 @@ pub fn router(state: AppState) -> Router {
     Router::new()
         .nest("/api/v1", api)
         .route("/api/docs", axum::routing::get(crate::openapi::docs_page))
+        .route("/api/docs.js", axum::routing::get(crate::openapi::docs_script))
         .merge(crate::pages::router())
         .merge(frontend)
+        .layer(axum::middleware::from_fn(auth::form_csrf))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            protect::body_timeouts,
+        ))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            protect::declared_length,
+        ))
+        .layer(axum::middleware::from_fn(protect::security_headers))
         .layer(TraceLayer::new_for_http())
         .with_state(state)
 }
@@ -194,15 +232,10 @@ pub async fn start(config: Config) -> anyhow::Result<RunningServer> {
         .await
         .with_context(|| format!("cannot listen on {bind}"))?;
     let addr = listener.local_addr()?;
-    let mut stopped = state.stopping.clone();
+    let stopped = state.stopping.clone();
     let app = router(state.clone());
-    let http = tokio::spawn(async move {
-        axum::serve(listener, app)
-            .with_graceful_shutdown(async move {
-                let _ = stopped.wait_for(|s| *s).await;
-            })
-            .await
-    });
+    let header_timeout = state.config.header_timeout;
+    let http = tokio::spawn(serve(listener, app, header_timeout, stopped));
     let worker_count = workers;
     let workers = if workers > 0 {
         Some(WorkerPool::start(
@@ -223,6 +256,63 @@ pub async fn start(config: Config) -> anyhow::Result<RunningServer> {
         http,
         workers,
     })
+}
+
+/// Serve `app` on `listener` until `stopping` turns true, then wait for the open
+/// connections to finish their requests. HTTP/1 connections get `header_timeout` to
+/// send each request head (the first, and the next one on a keep-alive connection);
+/// each request carries the peer's address as `ConnectInfo<SocketAddr>`.
+pub async fn serve(
+    listener: TcpListener,
+    app: Router,
+    header_timeout: Duration,
+    mut stopping: watch::Receiver<bool>,
+) -> std::io::Result<()> {
+    use hyper_util::rt::{TokioExecutor, TokioIo, TokioTimer};
+    use hyper_util::server::conn::auto;
+    use tower::ServiceExt as _;
+
+    let mut builder = auto::Builder::new(TokioExecutor::new());
+    builder
+        .http1()
+        .timer(TokioTimer::new())
+        .header_read_timeout(header_timeout);
+    builder
+        .http2()
+        .timer(TokioTimer::new())
+        .keep_alive_interval(Some(header_timeout))
+        .keep_alive_timeout(header_timeout);
+    let graceful = hyper_util::server::graceful::GracefulShutdown::new();
+    loop {
+        let (stream, peer) = tokio::select! {
+            accepted = listener.accept() => match accepted {
+                Ok(c) => c,
+                Err(e) => {
+                    // Out of file descriptors and the like: wait instead of spinning.
+                    tracing::warn!(error = %e, "accepting a connection failed");
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                    continue;
+                }
+            },
+            _ = stopping.wait_for(|s| *s) => break,
+        };
+        let app = app.clone();
+        let service = hyper::service::service_fn(move |mut req: hyper::Request<hyper::body::Incoming>| {
+            req.extensions_mut()
+                .insert(axum::extract::ConnectInfo(peer));
+            app.clone().oneshot(req)
+        });
+        let conn = builder.serve_connection_with_upgrades(TokioIo::new(stream), service);
+        let conn = graceful.watch(conn.into_owned());
+        tokio::spawn(async move {
+            if let Err(e) = conn.await {
+                tracing::debug!(error = %e, %peer, "connection ended with an error");
+            }
+        });
+    }
+    drop(listener);
+    graceful.shutdown().await;
+    Ok(())
 }
 
 /// Resolves on ctrl-c or SIGTERM.

@@ -4,9 +4,12 @@
 
 use argon2::Argon2;
 use argon2::password_hash::{PasswordHash, PasswordHasher, PasswordVerifier, SaltString};
-use axum::extract::FromRequestParts;
+use axum::body::Body;
+use axum::extract::{FromRequestParts, Request};
 use axum::http::request::Parts;
 use axum::http::{HeaderMap, Method, header};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
 use capgrasp_store::users::{self, User};
 use capgrasp_store::{Role, Scope, projects};
 
@@ -94,19 +97,25 @@ impl FromRequestParts<AppState> for Auth {
         if is_unsafe(&parts.method)
             && let Some(expected) = &principal.csrf_token
         {
-            let sent = parts.headers.get(CSRF_HEADER).and_then(|v| v.to_str().ok());
-            // A form post is checked by its handler through `check_form_csrf`.
-            let is_form = parts
+            // The header (scripts) or the form's `csrf_token` field, read by `form_csrf`
+            // before the handler (HTML forms cannot set headers). Nothing else counts,
+            // whatever the request's content type.
+            let sent = parts
                 .headers
-                .get(header::CONTENT_TYPE)
+                .get(CSRF_HEADER)
                 .and_then(|v| v.to_str().ok())
-                .is_some_and(|ct| ct.starts_with("application/x-www-form-urlencoded"));
+                .or_else(|| {
+                    parts
+                        .extensions
+                        .get::<FormCsrfToken>()
+                        .map(|t| t.0.as_str())
+                });
             match sent {
                 Some(sent) if constant_time_eq(expected, sent) => {}
-                None if is_form => {}
                 _ => {
                     return Err(ApiError::forbidden(
-                        "a request authenticated by cookie needs the session's CSRF token in the X-CSRF-Token header",
+                        "a request authenticated by cookie needs the session's CSRF token: \
+                         the X-CSRF-Token header, or a form's csrf_token field",
                     ));
                 }
             }
@@ -115,11 +124,86 @@ impl FromRequestParts<AppState> for Auth {
     }
 }
 
+/// The `csrf_token` field of a form-encoded request body, read by [`form_csrf`].
+#[derive(Debug, Clone)]
+pub struct FormCsrfToken(pub String);
+
+/// Largest form body [`form_csrf`] reads ahead of the handler.
+pub const MAX_FORM_BYTES: usize = 1024 * 1024;
+
+/// Middleware: for an unsafe request that carries a session cookie, no bearer token and
+/// no CSRF header, and a form-encoded body, read the body's `csrf_token` field into a
+/// [`FormCsrfToken`] extension for [`Auth`] to check, then hand the body on unchanged.
+pub async fn form_csrf(req: Request, next: Next) -> Response {
+    let h = req.headers();
+    let candidate = is_unsafe(req.method())
+        && !h.contains_key(header::AUTHORIZATION)
+        && !h.contains_key(CSRF_HEADER)
+        && cookie(h, SESSION_COOKIE).is_some()
+        && h.get(header::CONTENT_TYPE)
+            .and_then(|v| v.to_str().ok())
+            .is_some_and(|ct| {
+                ct.trim_start()
+                    .to_ascii_lowercase()
+                    .starts_with("application/x-www-form-urlencoded")
+            });
+    if !candidate {
+        return next.run(req).await;
+    }
+    let (mut parts, body) = req.into_parts();
+    let bytes = match axum::body::to_bytes(body, MAX_FORM_BYTES).await {
+        Ok(b) => b,
+        Err(_) => return ApiError::too_large(MAX_FORM_BYTES as u64).into_response(),
+    };
+    if let Some(token) = form_field(&bytes, "csrf_token") {
+        parts.extensions.insert(FormCsrfToken(token));
+    }
+    next.run(Request::from_parts(parts, Body::from(bytes)))
+        .await
+}
+
+/// The first value of `name` in an `application/x-www-form-urlencoded` body.
+pub fn form_field(body: &[u8], name: &str) -> Option<String> {
+    body.split(|&b| b == b'&').find_map(|pair| {
+        let (k, v) = match pair.iter().position(|&b| b == b'=') {
+            Some(at) => (&pair[..at], &pair[at + 1..]),
+            None => (pair, &[][..]),
+        };
+        (percent_decode(k) == name).then(|| percent_decode(v))
+    })
+}
+
+fn percent_decode(s: &[u8]) -> String {
+    let mut out = Vec::with_capacity(s.len());
+    let mut i = 0;
+    while i < s.len() {
+        match s[i] {
+            b'+' => out.push(b' '),
+            b'%' if i + 2 < s.len() => {
+                match std::str::from_utf8(&s[i + 1..i + 3])
+                    .ok()
+                    .and_then(|h| u8::from_str_radix(h, 16).ok())
+                {
+                    Some(b) => {
+                        out.push(b);
+                        i += 2;
+                    }
+                    None => out.push(b'%'),
+                }
+            }
+            b => out.push(b),
+        }
+        i += 1;
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
 fn is_unsafe(m: &Method) -> bool {
     !matches!(*m, Method::GET | Method::HEAD | Method::OPTIONS)
 }
 
-fn constant_time_eq(a: &str, b: &str) -> bool {
+/// Compare secrets without an early exit on the first differing byte.
+pub fn constant_time_eq(a: &str, b: &str) -> bool {
     a.len() == b.len()
         && a.bytes()
             .zip(b.bytes())
@@ -203,12 +287,43 @@ pub async fn hash_password_async(password: String) -> ApiResult<String> {
         .map_err(ApiError::internal)?
 }
 
-/// Check a password for `username`; None when the user does not exist or it is wrong.
+/// The address a request came from, when the server recorded it.
+pub fn client_addr(extensions: &axum::http::Extensions) -> Option<std::net::IpAddr> {
+    extensions
+        .get::<axum::extract::ConnectInfo<std::net::SocketAddr>>()
+        .map(|c| c.0.ip())
+}
+
+/// Check a password for `username`, from `addr`; None when the user does not exist or
+/// it is wrong. While the username or the address is held back after failed logins
+/// (see [`crate::throttle`]) this is 429 with `Retry-After`, without checking anything.
 pub async fn check_login(
     state: &AppState,
     username: &str,
     password: &str,
+    addr: Option<std::net::IpAddr>,
 ) -> ApiResult<Option<User>> {
+    let throttled = |wait| {
+        ApiError::too_many_requests(
+            "too many failed logins for this account or from this address; wait and retry",
+            wait,
+        )
+    };
+    state
+        .login_throttle
+        .check(username, addr)
+        .map_err(throttled)?;
+    let user = verify_login(state, username, password).await?;
+    match &user {
+        Some(_) => state.login_throttle.succeeded(username),
+        None => {
+            state.login_throttle.failed(username, addr);
+        }
+    }
+    Ok(user)
+}
+
+async fn verify_login(state: &AppState, username: &str, password: &str) -> ApiResult<Option<User>> {
     let creds = users::credentials(&state.db, username).await?;
     let Some(creds) = creds else {
         return Ok(None);
@@ -235,4 +350,20 @@ pub async fn issue_token(
     let secret = format!("cg_{}", random_secret());
     let token = users::create_token(db, user_id, name, &secret).await?;
     Ok((secret, token))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn form_fields_are_percent_decoded() {
+        assert_eq!(
+            form_field(b"a=1&csrf_token=ab%2Bc+d&x", "csrf_token").as_deref(),
+            Some("ab+c d")
+        );
+        assert_eq!(form_field(b"csrf_token", "csrf_token").as_deref(), Some(""));
+        assert_eq!(form_field(b"a=%zz%4", "a").as_deref(), Some("%zz%4"));
+        assert_eq!(form_field(b"", "csrf_token"), None);
+    }
 }

@@ -26,6 +26,8 @@ pub struct ApiError {
     pub slug: &'static str,
     pub title: String,
     pub detail: String,
+    /// Sent as `Retry-After` (seconds) when set.
+    pub retry_after: Option<u64>,
 }
 
 pub type ApiResult<T> = Result<T, ApiError>;
@@ -42,7 +44,22 @@ impl ApiError {
             slug,
             title: title.into(),
             detail: detail.into(),
+            retry_after: None,
         }
+    }
+
+    /// Too many attempts: 429 with `Retry-After`.
+    pub fn too_many_requests(detail: impl Into<String>, retry_after: std::time::Duration) -> Self {
+        let mut e = Self::new(
+            StatusCode::TOO_MANY_REQUESTS,
+            "too-many-requests",
+            "Too many attempts",
+            detail,
+        );
+        // Whole seconds, rounded up, at least one.
+        let secs = retry_after.as_secs() + u64::from(retry_after.subsec_nanos() > 0);
+        e.retry_after = Some(secs.max(1));
+        e
     }
 
     pub fn bad_request(detail: impl Into<String>) -> Self {
@@ -133,6 +150,10 @@ impl IntoResponse for ApiError {
             header::CONTENT_TYPE,
             HeaderValue::from_static("application/problem+json"),
         );
+        if let Some(secs) = self.retry_after {
+            res.headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from(secs));
+        }
         if self.status == StatusCode::UNAUTHORIZED {
             res.headers_mut().insert(
                 header::WWW_AUTHENTICATE,

@@ -1,12 +1,14 @@
 //! `Idempotency-Key` on POST: the first response is stored and replayed for a retry with
-//! the same key and the same request; the same key with another request is 422.
+//! the same key and the same request; the same key with another request is 422. While
+//! the first request runs, its key holds a lease this process renews; a retry during
+//! it is 409 with `Retry-After`, a retry after a crash (the lease ran out) runs.
 
 use axum::body::{Body, Bytes};
 use axum::extract::{Request, State};
 use axum::http::{HeaderValue, Method, StatusCode, header};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
-use capgrasp_store::idempotency::{self, Claim};
+use capgrasp_store::idempotency::{self, Claim, Lease};
 use sha2::{Digest, Sha256};
 
 use crate::app::AppState;
@@ -62,7 +64,9 @@ pub async fn layer(State(state): State<AppState>, req: Request, next: Next) -> R
         |pq| pq.as_str().to_string(),
     );
     let user_id = principal.user.id;
-    let claim = idempotency::claim(&state.db, user_id, &key, "POST", &path, &fingerprint).await;
+    let lease = state.config.idempotency_lease;
+    let claim =
+        idempotency::claim(&state.db, user_id, &key, "POST", &path, &fingerprint, lease).await;
     match claim {
         Err(e) => ApiError::from(e).into_response(),
         Ok(Claim::Mismatch) => ApiError::new(
@@ -72,10 +76,15 @@ pub async fn layer(State(state): State<AppState>, req: Request, next: Next) -> R
             "this Idempotency-Key was used before for a different request; use a new key",
         )
         .into_response(),
-        Ok(Claim::InFlight) => ApiError::conflict(
-            "the first request with this Idempotency-Key is still running; retry later",
-        )
-        .into_response(),
+        Ok(Claim::InFlight { retry_after_secs }) => {
+            let mut res = ApiError::conflict(
+                "the first request with this Idempotency-Key is still running; retry later",
+            )
+            .into_response();
+            res.headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from(retry_after_secs));
+            res
+        }
         Ok(Claim::Replay {
             status,
             content_type,
@@ -90,22 +99,39 @@ pub async fn layer(State(state): State<AppState>, req: Request, next: Next) -> R
                 .insert(REPLAYED_HEADER, HeaderValue::from_static("true"));
             res
         }
-        Ok(Claim::Fresh) => {
+        Ok(Claim::Fresh(lease)) => {
             parts.extensions.insert(principal);
+            // The lease is renewed while the handler runs, so a retry waits; if this
+            // process dies, renewals stop and a retry after the lease runs again.
+            let renewer = tokio::spawn(renew_while_running(state.db.clone(), lease.clone()));
             let res = next
                 .run(Request::from_parts(parts, Body::from(bytes)))
                 .await;
-            remember(&state, user_id, &key, res).await
+            let res = remember(&state, &lease, res).await;
+            renewer.abort();
+            res
+        }
+    }
+}
+
+async fn renew_while_running(db: capgrasp_store::Db, lease: Lease) {
+    let every = (lease.duration / 3).max(std::time::Duration::from_millis(50));
+    loop {
+        tokio::time::sleep(every).await;
+        match idempotency::renew(&db, &lease).await {
+            Ok(true) => {}
+            Ok(false) => return,
+            Err(e) => tracing::warn!(error = %e, "could not renew an idempotency key's lease"),
         }
     }
 }
 
 /// Store the response of a fresh request (or forget the key after a server error, so a
 /// retry runs again) and hand the response on.
-async fn remember(state: &AppState, user_id: i64, key: &str, res: Response) -> Response {
+async fn remember(state: &AppState, lease: &Lease, res: Response) -> Response {
     let status = res.status();
     if status.is_server_error() {
-        if let Err(e) = idempotency::release(&state.db, user_id, key).await {
+        if let Err(e) = idempotency::release(&state.db, lease).await {
             tracing::warn!(error = %e, "could not release an idempotency key");
         }
         return res;
@@ -114,7 +140,7 @@ async fn remember(state: &AppState, user_id: i64, key: &str, res: Response) -> R
     let bytes: Bytes = match axum::body::to_bytes(body, MAX_STORED_RESPONSE).await {
         Ok(b) => b,
         Err(e) => {
-            let _ = idempotency::release(&state.db, user_id, key).await;
+            let _ = idempotency::release(&state.db, lease).await;
             return ApiError::internal(format!("response body: {e}")).into_response();
         }
     };
@@ -122,15 +148,8 @@ async fn remember(state: &AppState, user_id: i64, key: &str, res: Response) -> R
         .headers
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok());
-    if let Err(e) = idempotency::complete(
-        &state.db,
-        user_id,
-        key,
-        status.as_u16(),
-        content_type,
-        &bytes,
-    )
-    .await
+    if let Err(e) =
+        idempotency::complete(&state.db, lease, status.as_u16(), content_type, &bytes).await
     {
         tracing::warn!(error = %e, "could not store an idempotent response");
     }

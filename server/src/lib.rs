@@ -2,7 +2,8 @@
 //!
 //! - [`app`]: configuration, state, router and a gracefully stopping server.
 //! - [`routes`]: the REST API under `/api/v1`, one module per resource.
-//! - [`auth`], [`idempotency`], [`error`], [`extract`]: what every request goes through.
+//! - [`auth`], [`idempotency`], [`protect`], [`throttle`], [`error`], [`extract`]: what
+//!   every request goes through.
 //! - [`openapi`]: the generated OpenAPI document and the API page.
 //! - [`seed`]: first-start admin and demo data.
 //! - [`pages`]: the server-rendered dashboards under `/dash` (methods, runs, review).
@@ -15,5 +16,7 @@ pub mod extract;
 pub mod idempotency;
 pub mod openapi;
 pub mod pages;
+pub mod protect;
 pub mod routes;
 pub mod seed;
+pub mod throttle;

@@ -55,6 +55,18 @@ pub async fn docs_page() -> Html<&'static str> {
     Html(DOCS_PAGE)
 }
 
+/// The page's script, served as a file so the page needs no inline script (its
+/// Content-Security-Policy allows scripts from this origin only).
+pub async fn docs_script() -> impl axum::response::IntoResponse {
+    (
+        [(
+            axum::http::header::CONTENT_TYPE,
+            "text/javascript; charset=utf-8",
+        )],
+        DOCS_SCRIPT,
+    )
+}
+
 const DOCS_PAGE: &str = r#"<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>capgrasp API</title>
 <style>
@@ -67,8 +79,9 @@ pre{padding:.5rem;overflow:auto;font-size:13px} .op{margin:.8rem 0;padding:.5rem
 <h1>capgrasp REST API</h1>
 <p>Generated from <a href="/api/v1/openapi.json"><code>/api/v1/openapi.json</code></a>.</p>
 <div id="intro"></div><div id="ops">Loading…</div>
-<script>
-fetch('/api/v1/openapi.json').then(r => r.json()).then(spec => {
+<script src="/api/docs.js"></script></body></html>"#;
+
+const DOCS_SCRIPT: &str = r#"fetch('/api/v1/openapi.json').then(r => r.json()).then(spec => {
   const esc = s => String(s ?? '').replace(/[&<>"]/g, c => ({'&':'&amp;','<':'&lt;','>':'&gt;','"':'&quot;'}[c]));
   document.getElementById('intro').innerHTML = '<p>' + esc(spec.info.description) + '</p>';
   const byTag = {};
@@ -95,4 +108,4 @@ fetch('/api/v1/openapi.json').then(r => r.json()).then(spec => {
   html += '<h2>Schemas</h2><details><summary>components</summary><pre>' + esc(JSON.stringify(spec.components, null, 2)) + '</pre></details>';
   document.getElementById('ops').innerHTML = html;
 }).catch(e => { document.getElementById('ops').textContent = 'Could not load the spec: ' + e; });
-</script></body></html>"#;
+"#;

@@ -3,7 +3,8 @@
 
 use std::fmt::Write as _;
 
-use capgrasp_store::{projects, users};
+use capgrasp_store::users::TokenStatus;
+use capgrasp_store::{StoreError, projects, users};
 
 use crate::app::AppState;
 use crate::auth;
@@ -20,24 +21,49 @@ pub struct SeedReport {
 pub const ADMIN_USERNAME: &str = "admin";
 pub const DEMO_PROJECT: &str = "Demo";
 
-/// Seed an empty database; returns None when it already had users. The admin token
-/// from the configuration is registered whenever it is not stored yet.
+/// Seed an empty database; returns None when it already had users. Safe to run at
+/// every start, whatever the database holds and the configuration says: the admin
+/// token from the configuration is registered when no token has its secret, and a
+/// token with that secret that was revoked stays revoked (with a warning).
 pub async fn first_start(state: &AppState) -> anyhow::Result<Option<SeedReport>> {
     let report = if users::count_users(&state.db).await? == 0 {
-        Some(create_admin_and_demo(state).await?)
+        create_admin_and_demo(state).await?
     } else {
         None
     };
-    if let Some(token) = &state.config.admin_token
-        && users::user_for_token(&state.db, token).await?.is_none()
-        && let Some(admin) = users::find_user(&state.db, ADMIN_USERNAME).await?
-    {
-        users::create_token(&state.db, admin.id, "CAPGRASP_ADMIN_TOKEN", token).await?;
+    if let Some(token) = &state.config.admin_token {
+        register_admin_token(state, token).await?;
     }
     Ok(report)
 }
 
-async fn create_admin_and_demo(state: &AppState) -> anyhow::Result<SeedReport> {
+/// The name the configured admin token is stored under.
+pub const ADMIN_TOKEN_NAME: &str = "CAPGRASP_ADMIN_TOKEN";
+
+async fn register_admin_token(state: &AppState, token: &str) -> anyhow::Result<()> {
+    match users::token_status(&state.db, token).await? {
+        TokenStatus::Active { .. } => {}
+        TokenStatus::Revoked { revoked_at, .. } => tracing::warn!(
+            %revoked_at,
+            "CAPGRASP_ADMIN_TOKEN names a token that was revoked; it stays revoked \
+             (unset the variable, or set a new secret to register a new token)"
+        ),
+        TokenStatus::Unknown => match users::find_user(&state.db, ADMIN_USERNAME).await? {
+            Some(admin) => {
+                // A second process starting at the same moment may have stored it first.
+                users::register_token_once(&state.db, admin.id, ADMIN_TOKEN_NAME, token).await?;
+            }
+            None => tracing::warn!(
+                "CAPGRASP_ADMIN_TOKEN is set but there is no user {ADMIN_USERNAME:?} to give it to; \
+                 it is not registered"
+            ),
+        },
+    }
+    Ok(())
+}
+
+/// None when another process starting at the same moment created the admin first.
+async fn create_admin_and_demo(state: &AppState) -> anyhow::Result<Option<SeedReport>> {
     let (password, generated) = match &state.config.admin_password {
         Some(p) => (p.clone(), None),
         None => {
@@ -48,7 +74,11 @@ async fn create_admin_and_demo(state: &AppState) -> anyhow::Result<SeedReport> {
     let hash = auth::hash_password_async(password)
         .await
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let admin = users::create_user(&state.db, ADMIN_USERNAME, Some(&hash), true).await?;
+    let admin = match users::create_user(&state.db, ADMIN_USERNAME, Some(&hash), true).await {
+        Ok(admin) => admin,
+        Err(StoreError::Conflict(_)) => return Ok(None),
+        Err(e) => return Err(e.into()),
+    };
     let mut demo_project_id = None;
     if state.config.seed_demo {
         let project = projects::create_project(
@@ -74,11 +104,11 @@ async fn create_admin_and_demo(state: &AppState) -> anyhow::Result<SeedReport> {
         .map_err(|e| anyhow::anyhow!("demo object: {e}"))?;
         demo_project_id = Some(project.id);
     }
-    Ok(SeedReport {
+    Ok(Some(SeedReport {
         admin_username: admin.username,
         generated_password: generated,
         demo_project_id,
-    })
+    }))
 }
 
 /// A closed, outward-oriented cup in metres: 8 cm across, 10 cm tall, 5 mm walls,

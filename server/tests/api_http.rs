@@ -383,8 +383,13 @@ async fn bad_requests_get_problem_documents() {
     // Only the demo object was stored, and no blob is left behind.
     let objs = json_ok(s.get(ADMIN_TOKEN, "/objects").send().await.unwrap()).await;
     assert_eq!(objs["items"].as_array().unwrap().len(), 1);
-    let tmp = std::fs::read_dir(s.dir.join("blobs/tmp")).unwrap().count();
-    assert_eq!(tmp, 0, "no partial uploads left");
+    // Each process writes its temporary files in its own folder under blobs/tmp.
+    let parts = std::fs::read_dir(s.dir.join("blobs/tmp"))
+        .unwrap()
+        .flat_map(|d| std::fs::read_dir(d.unwrap().path()).unwrap())
+        .filter(|f| f.as_ref().unwrap().path().extension().is_some_and(|e| e == "part"))
+        .count();
+    assert_eq!(parts, 0, "no partial uploads left");
 }
 
 #[tokio::test]

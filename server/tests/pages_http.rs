@@ -600,13 +600,33 @@ async fn browser_sessions_log_in_and_forms_need_the_csrf_token() {
         r.headers()["location"],
         "/dash/login?next=%2Fdash%2Fmethods"
     );
+    // The sign-in form carries a login CSRF token that must match its cookie.
+    let form = s
+        .client
+        .get(format!("{}/dash/login", s.base))
+        .send()
+        .await
+        .unwrap();
+    let login_cookie = form.headers()["set-cookie"]
+        .to_str()
+        .unwrap()
+        .split(';')
+        .next()
+        .unwrap()
+        .to_string();
+    let html = form.text().await.unwrap();
+    let at =
+        html.find(r#"name="login_csrf" value=""#).unwrap() + r#"name="login_csrf" value=""#.len();
+    let login_csrf = html[at..at + 64].to_string();
     let r = s
         .client
         .post(format!("{}/dash/login", s.base))
+        .header("cookie", &login_cookie)
         .form(&[
             ("username", "admin"),
             ("password", "wrong"),
             ("next", "/dash/runs"),
+            ("login_csrf", &login_csrf),
         ])
         .send()
         .await
@@ -615,10 +635,12 @@ async fn browser_sessions_log_in_and_forms_need_the_csrf_token() {
     let r = s
         .client
         .post(format!("{}/dash/login", s.base))
+        .header("cookie", &login_cookie)
         .form(&[
             ("username", "admin"),
             ("password", ADMIN_PASSWORD),
             ("next", "https://evil.example/"),
+            ("login_csrf", &login_csrf),
         ])
         .send()
         .await
@@ -630,6 +652,7 @@ async fn browser_sessions_log_in_and_forms_need_the_csrf_token() {
         .get_all("set-cookie")
         .iter()
         .map(|v| v.to_str().unwrap().split(';').next().unwrap().to_string())
+        .filter(|c| !c.starts_with("capgrasp_login_csrf="))
         .collect::<Vec<_>>()
         .join("; ");
     let html = s

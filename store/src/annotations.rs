@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 use sqlx::FromRow;
 
+use crate::text::{self, TextKind};
 use crate::page::{Page, PageRequest};
 use crate::{Db, Scope, StoreError};
 
@@ -53,6 +54,7 @@ pub async fn create(
     comment: &str,
     author_id: i64,
 ) -> Result<Annotation, StoreError> {
+    text::check("the comment", TextKind::Comment, comment)?;
     let mut tx = crate::begin_immediate(db).await?;
     let id: i64 = sqlx::query_scalar(
         "INSERT INTO annotations (grasp_id, label, comment, author_id) VALUES (?, ?, ?, ?)
@@ -128,6 +130,7 @@ pub async fn update(
     comment: Option<&str>,
     user_id: i64,
 ) -> Result<Annotation, StoreError> {
+    text::check_opt("the comment", TextKind::Comment, comment)?;
     let mut tx = crate::begin_immediate(db).await?;
     let done = sqlx::query(
         "UPDATE annotations SET label = COALESCE(?, label), comment = COALESCE(?, comment),

@@ -1,9 +1,13 @@
 //! Content-addressed blob files: `<root>/<sha[0..2]>/<sha>`. A blob is written to a
-//! temporary file, fsynced and renamed into place before any row points at it, so a
-//! crash leaves either the whole file or nothing.
+//! temporary file in its process's own folder under `<root>/tmp/`, fsynced and renamed
+//! into place before any row points at it, so a crash leaves either the whole file or
+//! nothing (and the leftover temporary file is removed by the next process to open the
+//! store once the crashed one is gone).
 
 use std::io;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
 
 use sha2::{Digest, Sha256};
 use tokio::io::AsyncWriteExt;
@@ -11,27 +15,88 @@ use tokio::io::AsyncWriteExt;
 #[derive(Debug, Clone)]
 pub struct BlobStore {
     root: PathBuf,
+    tmp: Arc<TempDir>,
 }
 
-/// A blob once it is durable on disk.
-#[derive(Debug, Clone)]
-pub struct StoredBlob {
-    pub sha256: String,
-    pub size: u64,
-    pub path: PathBuf,
+/// This process's folder for temporary files, `<root>/tmp/<random>/`, with a lock file
+/// held for as long as the store is open. Another process opening the same store sees
+/// the lock and leaves the folder alone; once the process is gone (even killed) the lock
+/// is free and the next store to open removes the folder with its leftovers.
+#[derive(Debug)]
+struct TempDir {
+    path: PathBuf,
+    _lock: std::fs::File,
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.path);
+    }
+}
+
+const LOCK_FILE: &str = ".owner.lock";
+/// Temporary files directly in `tmp/` (the layout before per-process folders) older
+/// than this are removed.
+const LOOSE_TEMP_MAX_AGE: Duration = Duration::from_secs(3600);
+
+/// A temporary folder of a process that is no longer running: its lock file can be
+/// locked (or it has none and is old enough to be an interrupted creation).
+fn is_abandoned(dir: &Path) -> bool {
+    match std::fs::File::open(dir.join(LOCK_FILE)) {
+        Ok(f) => f.try_lock().is_ok(),
+        Err(_) => older_than(dir, Duration::from_secs(60)),
+    }
+}
+
+fn older_than(path: &Path, age: Duration) -> bool {
+    std::fs::metadata(path)
+        .and_then(|m| m.modified())
+        .ok()
+        .and_then(|t| t.elapsed().ok())
+        .is_some_and(|e| e > age)
 }
 
 impl BlobStore {
-    /// Use (creating if missing) `root` for blobs; leftovers of interrupted uploads are
-    /// removed.
+    /// Use (creating if missing) `root` for blobs. Leftovers of interrupted uploads of
+    /// processes that are gone are removed; those of running processes (a server beside
+    /// a worker) are not.
     pub fn open(root: impl Into<PathBuf>) -> io::Result<Self> {
         let root = root.into();
-        let tmp = root.join("tmp");
-        if tmp.exists() {
-            std::fs::remove_dir_all(&tmp)?;
+        let tmp_root = root.join("tmp");
+        std::fs::create_dir_all(&tmp_root)?;
+        for entry in std::fs::read_dir(&tmp_root)? {
+            let entry = entry?;
+            let path = entry.path();
+            let stale = if entry.file_type()?.is_dir() {
+                is_abandoned(&path)
+            } else {
+                older_than(&path, LOOSE_TEMP_MAX_AGE)
+            };
+            if stale {
+                let removed = if path.is_dir() {
+                    std::fs::remove_dir_all(&path)
+                } else {
+                    std::fs::remove_file(&path)
+                };
+                match removed {
+                    Err(e) if e.kind() != io::ErrorKind::NotFound => return Err(e),
+                    _ => {}
+                }
+            }
         }
-        std::fs::create_dir_all(&tmp)?;
-        Ok(Self { root })
+        let path = tmp_root.join(uuid::Uuid::new_v4().to_string());
+        std::fs::create_dir(&path)?;
+        let lock = std::fs::File::create(path.join(LOCK_FILE))?;
+        lock.try_lock().map_err(io::Error::from)?;
+        Ok(Self {
+            root,
+            tmp: Arc::new(TempDir { path, _lock: lock }),
+        })
+    }
+
+    /// This process's folder for temporary files.
+    pub fn temp_dir(&self) -> &Path {
+        &self.tmp.path
     }
 
     pub fn root(&self) -> &Path {
@@ -47,12 +112,13 @@ impl BlobStore {
     /// Start writing a new blob.
     pub async fn writer(&self) -> io::Result<BlobWriter> {
         let tmp_path = self
-            .root
-            .join("tmp")
+            .tmp
+            .path
             .join(format!("{}.part", uuid::Uuid::new_v4()));
         let file = tokio::fs::File::create(&tmp_path).await?;
         Ok(BlobWriter {
             file: Some(file),
+            _tmp: self.tmp.clone(),
             tmp_path,
             hasher: Sha256::new(),
             size: 0,
@@ -78,6 +144,8 @@ impl BlobStore {
 /// A blob being written; dropped without `finish`, its temporary file is removed.
 pub struct BlobWriter {
     file: Option<tokio::fs::File>,
+    /// Keeps the temporary folder (and its lock) while the writer lives.
+    _tmp: Arc<TempDir>,
     tmp_path: PathBuf,
     hasher: Sha256,
     size: u64,
@@ -172,5 +240,34 @@ mod tests {
         assert_eq!(std::fs::read(&tmp).unwrap(), b"half");
         drop(w);
         assert!(!tmp.exists());
+    }
+
+    #[tokio::test]
+    async fn opening_the_store_again_keeps_a_running_writer_and_clears_dead_ones() {
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path().join("blobs");
+        let server = BlobStore::open(&root).unwrap();
+        let mut upload = server.writer().await.unwrap();
+        upload.write(b"first half ").await.unwrap();
+        upload.flush().await.unwrap();
+        // What a crashed process leaves: a folder whose lock nobody holds, a part file.
+        let dead = root.join("tmp").join("crashed-process");
+        std::fs::create_dir_all(&dead).unwrap();
+        std::fs::write(dead.join(LOCK_FILE), b"").unwrap();
+        std::fs::write(dead.join("x.part"), b"partial").unwrap();
+
+        // A second store on the same folder, as `capgrasp worker` opens it.
+        let worker = BlobStore::open(&root).unwrap();
+        assert!(!dead.exists(), "a dead process's leftovers are removed");
+        assert!(upload.temp_path().exists(), "a running upload is kept");
+        upload.write(b"second half").await.unwrap();
+        let blob = upload.finish(&server).await.unwrap();
+        assert_eq!(std::fs::read(&blob.path).unwrap(), b"first half second half");
+
+        // Dropping a store removes its own folder only.
+        let worker_tmp = worker.temp_dir().to_path_buf();
+        drop(worker);
+        assert!(!worker_tmp.exists());
+        assert!(server.temp_dir().exists());
     }
 }

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 use sqlx::sqlite::SqliteRow;
 use sqlx::{FromRow, Row};
 
+use crate::text::{self, TextKind};
 use crate::page::{Page, PageRequest};
 use crate::{Db, Scope, StoreError};
 
@@ -105,6 +106,7 @@ fn unit_axis(cone: &Cone) -> [f64; 3] {
 }
 
 pub async fn create(db: &Db, new: &NewConstraint) -> Result<Constraint, StoreError> {
+    text::check("the constraint's name", TextKind::Name, &new.name)?;
     let cone = checked_cone(new.axis, new.half_angle_deg)?;
     let axis = unit_axis(&cone);
     let mut tx = crate::begin_immediate(db).await?;
@@ -180,6 +182,7 @@ pub async fn update(
     change: &ConstraintUpdate,
     user_id: i64,
 ) -> Result<Constraint, StoreError> {
+    text::check_opt("the constraint's name", TextKind::Name, change.name.as_deref())?;
     let mut tx = crate::begin_immediate(db).await?;
     let sql = format!("SELECT {COLUMNS} FROM constraints WHERE id = ?");
     let current = sqlx::query_as::<_, Constraint>(sqlx::AssertSqlSafe(sql))

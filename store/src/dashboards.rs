@@ -150,6 +150,8 @@ fn check_run(run: &NewBenchmarkRun) -> Result<(), StoreError> {
             "a benchmark run needs a name of 1-200 characters".into(),
         ));
     }
+    crate::text::check("the run's name", crate::TextKind::Name, name)?;
+    crate::text::check_json("the run's config", &run.config)?;
     if run.metrics.is_empty() {
         return Err(StoreError::Invalid(
             "a benchmark run needs at least one metric row".into(),

@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 use sqlx::sqlite::SqliteRow;
 use sqlx::{FromRow, Row, SqliteConnection};
 
+use crate::text::{self, TextKind};
 use crate::page::{Page, PageRequest};
 use crate::{Db, Scope, StoreError};
 
@@ -231,6 +232,9 @@ pub async fn append_grasps(
     let mut ids = Vec::with_capacity(grasps.len());
     for (i, g) in grasps.iter().enumerate() {
         let pose = checked_pose(g, i)?;
+        if let Some(outcome) = &g.sim_outcome {
+            text::check_json(&format!("grasp {i}'s sim_outcome"), outcome)?;
+        }
         let approach = pose.approach().into_inner();
         let angle = g
             .cone_angle_deg
@@ -276,6 +280,9 @@ pub async fn insert_grasp_set(
     new: &NewGraspSet,
     grasps: &[NewGrasp],
 ) -> Result<GraspSet, StoreError> {
+    text::check("the grasp set's name", TextKind::Name, &new.name)?;
+    text::check("the method", TextKind::Label, &new.method)?;
+    text::check_json("params", &new.params)?;
     let known: Option<String> = sqlx::query_scalar("SELECT name FROM methods WHERE name = ?")
         .bind(&new.method)
         .fetch_optional(&mut *conn)
@@ -419,6 +426,10 @@ pub async fn update_grasp_set(
     change: &GraspSetUpdate,
     user_id: i64,
 ) -> Result<GraspSet, StoreError> {
+    text::check_opt("the grasp set's name", TextKind::Name, change.name.as_deref())?;
+    if let Some(params) = &change.params {
+        text::check_json("params", params)?;
+    }
     let mut tx = crate::begin_immediate(db).await?;
     let sql = format!(
         "UPDATE grasp_sets SET name = COALESCE(?, name), params = COALESCE(?, params),
@@ -460,6 +471,9 @@ pub async fn update_grasp(
 ) -> Result<(), StoreError> {
     if change.score.is_some_and(|s| !s.is_finite()) {
         return Err(StoreError::Invalid("score must be a finite number".into()));
+    }
+    if let Some(outcome) = &change.sim_outcome {
+        text::check_json("sim_outcome", outcome)?;
     }
     let done = sqlx::query(
         "UPDATE grasps SET score = COALESCE(?, score), sim_outcome = COALESCE(?, sim_outcome)

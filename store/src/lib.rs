@@ -18,12 +18,14 @@ pub mod objects;
 pub mod page;
 pub mod projects;
 pub mod reviews;
+pub mod text;
 pub mod users;
 
 pub use blobs::{BlobStore, StoredBlob};
-pub use db::{Db, StoreError, WriteTx, begin_immediate, connect, now};
+pub use db::{Db, Durability, StoreError, WriteTx, begin_immediate, connect, connect_with, now};
 pub use page::{Page, PageRequest};
 pub use projects::Role;
+pub use text::TextKind;
 
 /// Whose view a listing is for: a user sees the projects they belong to; a server
 /// admin sees every project.

@@ -5,6 +5,7 @@ use serde::Serialize;
 use sqlx::sqlite::SqliteRow;
 use sqlx::{FromRow, Row};
 
+use crate::text::{self, TextKind};
 use crate::page::{Page, PageRequest};
 use crate::{Db, Scope, StoreError};
 
@@ -126,6 +127,8 @@ pub fn decode_cloud(bytes: &[u8]) -> Vec<[f32; 3]> {
 
 /// Record an object whose blob is already durable, with its cloud, in one transaction.
 pub async fn insert_object(db: &Db, new: &NewObject) -> Result<Object, StoreError> {
+    text::check("the object's name", TextKind::Name, &new.name)?;
+    text::check("the object's format", TextKind::Label, &new.format)?;
     let mut tx = crate::begin_immediate(db).await?;
     let sql = format!(
         "INSERT INTO objects (project_id, name, format, sha256, size_bytes, scale, point_count,
@@ -217,6 +220,7 @@ pub async fn rename_object(
     name: &str,
     user_id: i64,
 ) -> Result<Object, StoreError> {
+    text::check("the object's name", TextKind::Name, name)?;
     let mut tx = crate::begin_immediate(db).await?;
     let sql = format!("UPDATE objects SET name = ? WHERE id = ? RETURNING {COLUMNS}");
     let object = sqlx::query_as::<_, Object>(sqlx::AssertSqlSafe(sql))

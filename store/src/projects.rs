@@ -6,6 +6,7 @@ use std::str::FromStr;
 use serde::{Deserialize, Serialize};
 use sqlx::FromRow;
 
+use crate::text::TextKind;
 use crate::{Db, StoreError};
 
 /// A member's role in one project; each role can do everything the ones before it can.
@@ -105,6 +106,8 @@ pub async fn create_project(
             "project name must be 1-200 characters".into(),
         ));
     }
+    crate::text::check("the project's name", TextKind::Name, name)?;
+    crate::text::check("the project's description", TextKind::Description, description)?;
     let mut tx = crate::begin_immediate(db).await?;
     let project = sqlx::query_as::<_, Project>(
         "INSERT INTO projects (name, description, created_by) VALUES (?, ?, ?)

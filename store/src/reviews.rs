@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 use sqlx::FromRow;
 
+use crate::text::{self, TextKind};
 use crate::grasp_sets::ReviewState;
 use crate::page::{Page, PageRequest};
 use crate::{Db, Scope, StoreError};
@@ -58,6 +59,7 @@ pub async fn create(
     comment: &str,
     reviewer_id: i64,
 ) -> Result<Review, StoreError> {
+    text::check("the comment", TextKind::Comment, comment)?;
     check_reason(state, comment)?;
     let mut tx = crate::begin_immediate(db).await?;
     let project_id: i64 = sqlx::query_scalar(
@@ -143,6 +145,7 @@ pub async fn update(
     verdict: Option<Verdict>,
     comment: Option<&str>,
 ) -> Result<Review, StoreError> {
+    text::check_opt("the comment", TextKind::Comment, comment)?;
     let done = sqlx::query(
         "UPDATE reviews SET verdict = COALESCE(?, verdict), comment = COALESCE(?, comment),
             updated_at = ? WHERE id = ?",

@@ -134,6 +134,7 @@ pub async fn create_token(
     name: &str,
     secret: &str,
 ) -> Result<ApiToken, StoreError> {
+    crate::text::check("the token's name", crate::TextKind::Name, name)?;
     let token = sqlx::query_as::<_, ApiToken>(
         "INSERT INTO api_tokens (user_id, name, token_hash) VALUES (?, ?, ?)
          RETURNING id, user_id, name, created_at, last_used_at, revoked_at",
@@ -146,16 +147,94 @@ pub async fn create_token(
     Ok(token)
 }
 
-/// The user a bearer token belongs to, if it exists and is not revoked.
+/// What the database knows of a token secret, revoked ones included.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum TokenStatus {
+    /// No token has this secret.
+    Unknown,
+    /// A live token of `user_id`.
+    Active { user_id: i64 },
+    /// A token of `user_id` revoked at `revoked_at`.
+    Revoked { user_id: i64, revoked_at: String },
+}
+
+pub async fn token_status(db: &Db, secret: &str) -> Result<TokenStatus, StoreError> {
+    let row: Option<(i64, Option<String>)> =
+        sqlx::query_as("SELECT user_id, revoked_at FROM api_tokens WHERE token_hash = ?")
+            .bind(hash_secret(secret))
+            .fetch_optional(db)
+            .await?;
+    Ok(match row {
+        None => TokenStatus::Unknown,
+        Some((user_id, None)) => TokenStatus::Active { user_id },
+        Some((user_id, Some(revoked_at))) => TokenStatus::Revoked {
+            user_id,
+            revoked_at,
+        },
+    })
+}
+
+/// Register a token whose secret was chosen outside (the bootstrap admin token) unless
+/// a token with that secret exists, live or revoked: a revoked one stays revoked.
+/// True when it was stored now.
+pub async fn register_token_once(
+    db: &Db,
+    user_id: i64,
+    name: &str,
+    secret: &str,
+) -> Result<bool, StoreError> {
+    crate::text::check("the token's name", crate::TextKind::Name, name)?;
+    let done = sqlx::query(
+        "INSERT INTO api_tokens (user_id, name, token_hash) VALUES (?, ?, ?)
+         ON CONFLICT (token_hash) DO NOTHING",
+    )
+    .bind(user_id)
+    .bind(name)
+    .bind(hash_secret(secret))
+    .execute(db)
+    .await?;
+    Ok(done.rows_affected() == 1)
+}
+
+/// How often a token's `last_used_at` is written at most (a read on every request, a
+/// write only when the stored time is older than this).
+pub const LAST_USED_RESOLUTION_SECS: i64 = 60;
+
+/// The user a bearer token belongs to, if it exists and is not revoked. Records the use
+/// in the token's `last_used_at`, at most once per [`LAST_USED_RESOLUTION_SECS`].
 pub async fn user_for_token(db: &Db, secret: &str) -> Result<Option<User>, StoreError> {
-    Ok(sqlx::query_as::<_, User>(
-        "SELECT u.id, u.username, u.is_admin, u.created_at
+    #[derive(FromRow)]
+    struct Row {
+        #[sqlx(flatten)]
+        user: User,
+        token_id: i64,
+        last_used_at: Option<String>,
+    }
+    let row = sqlx::query_as::<_, Row>(
+        "SELECT u.id, u.username, u.is_admin, u.created_at, t.id AS token_id, t.last_used_at
          FROM api_tokens t JOIN users u ON u.id = t.user_id
          WHERE t.token_hash = ? AND t.revoked_at IS NULL",
     )
     .bind(hash_secret(secret))
     .fetch_optional(db)
-    .await?)
+    .await?;
+    let Some(row) = row else { return Ok(None) };
+    let stale_before = (chrono::Utc::now()
+        - chrono::Duration::seconds(LAST_USED_RESOLUTION_SECS))
+    .format("%Y-%m-%dT%H:%M:%S%.3fZ")
+    .to_string();
+    if row.last_used_at.as_deref().is_none_or(|t| t < stale_before.as_str()) {
+        sqlx::query(
+            "UPDATE api_tokens SET last_used_at = ?
+             WHERE id = ? AND (last_used_at IS NULL OR last_used_at < ?)",
+        )
+        .bind(crate::now())
+        .bind(row.token_id)
+        .bind(&stale_before)
+        .execute(db)
+        .await?;
+    }
+    Ok(Some(row.user))
 }
 
 pub async fn list_tokens(db: &Db, user_id: i64) -> Result<Vec<ApiToken>, StoreError> {

@@ -2,6 +2,7 @@
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
+use std::time::Duration;
 
 use super::{CliError, Report};
 use crate::app::{self, Config};
@@ -32,11 +33,36 @@ pub struct Args {
     /// Mark cookies Secure even on a loopback address (on by default elsewhere).
     #[arg(long)]
     pub secure_cookies: bool,
+    /// Seconds a client has to send a request head (also how long an idle keep-alive
+    /// connection stays open).
+    #[arg(long, default_value_t = 30, env = "CAPGRASP_HEADER_TIMEOUT_SECS")]
+    pub header_timeout_secs: u64,
+    /// Longest pause, in seconds, between two chunks of a request body.
+    #[arg(long, default_value_t = 30, env = "CAPGRASP_BODY_IDLE_TIMEOUT_SECS")]
+    pub body_idle_timeout_secs: u64,
+    /// Longest time, in seconds, a whole request body may take (an upload at the limit
+    /// must arrive within it).
+    #[arg(long, default_value_t = 900, env = "CAPGRASP_BODY_TIMEOUT_SECS")]
+    pub body_timeout_secs: u64,
+    /// `normal` (commits survive a crash of the process; a power loss may take back the
+    /// last ones) or `full` (every commit is synced to disk: survives a power loss, costs
+    /// an fsync per commit).
+    #[arg(long, default_value = "normal", env = "CAPGRASP_DURABILITY")]
+    pub durability: capgrasp_store::Durability,
 }
 
 pub fn run(args: Args) -> Result<Report, CliError> {
     if args.max_upload_mib == 0 {
         return Err(CliError::bad_input("--max-upload-mib must be at least 1"));
+    }
+    for (flag, secs) in [
+        ("--header-timeout-secs", args.header_timeout_secs),
+        ("--body-idle-timeout-secs", args.body_idle_timeout_secs),
+        ("--body-timeout-secs", args.body_timeout_secs),
+    ] {
+        if secs == 0 {
+            return Err(CliError::bad_input(format!("{flag} must be at least 1")));
+        }
     }
     let _ = tracing_subscriber::fmt()
         .with_env_filter(
@@ -55,6 +81,10 @@ pub fn run(args: Args) -> Result<Report, CliError> {
     config.frontend_dir = Some(args.frontend);
     config.secure_cookies = args.secure_cookies || !args.bind.ip().is_loopback();
     config.seed_demo = !args.no_demo;
+    config.header_timeout = Duration::from_secs(args.header_timeout_secs);
+    config.body_idle_timeout = Duration::from_secs(args.body_idle_timeout_secs);
+    config.body_timeout = Duration::from_secs(args.body_timeout_secs);
+    config.durability = args.durability;
     config.admin_password = std::env::var("CAPGRASP_ADMIN_PASSWORD")
         .ok()
         .filter(|s| !s.is_empty());

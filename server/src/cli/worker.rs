@@ -25,6 +25,10 @@ pub struct Args {
     /// Seconds running jobs get to finish at shutdown before they are handed back.
     #[arg(long, default_value_t = 30)]
     pub shutdown_grace_secs: u64,
+    /// `normal` or `full`: how hard this process's commits wait for the disk (see
+    /// `capgrasp serve --durability`).
+    #[arg(long, default_value = "normal", env = "CAPGRASP_DURABILITY")]
+    pub durability: capgrasp_store::Durability,
 }
 
 pub fn run(args: Args) -> Result<Report, CliError> {
@@ -60,9 +64,10 @@ pub fn run(args: Args) -> Result<Report, CliError> {
         let blobs = BlobStore::open(args.data_dir.join("blobs")).map_err(|e| {
             CliError::bad_input(format!("cannot open the blob store in {}: {e}", args.data_dir.display()))
         })?;
-        let queue = Queue::connect(&url, product_registry(blobs), QueueConfig::default())
+        let db = capgrasp_store::connect_with(&url, args.durability)
             .await
             .map_err(|e| CliError::bad_input(format!("cannot open the database {url}: {e}")))?;
+        let queue = Queue::new(db, product_registry(blobs), QueueConfig::default());
         let kinds = queue.registry().names();
         let pool = WorkerPool::start(queue, WorkerConfig { concurrency, ..defaults })
             .map_err(CliError::bad_input)?;

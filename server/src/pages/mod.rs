@@ -145,15 +145,21 @@ impl IntoResponse for PageError {
             title: &self.0.title,
             detail: &self.0.detail,
         };
-        match page.render() {
+        let retry_after = self.0.retry_after;
+        let mut res = match page.render() {
             Ok(html) => (
                 self.0.status,
                 [(header::CONTENT_TYPE, "text/html; charset=utf-8")],
                 html,
             )
                 .into_response(),
-            Err(_) => self.0.into_response(),
+            Err(_) => return self.0.into_response(),
+        };
+        if let Some(secs) = retry_after {
+            res.headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from(secs));
         }
+        res
     }
 }
 

@@ -31,12 +31,15 @@ pub struct SessionInfo {
 
 /// Log in with a password: sets the HttpOnly session cookie and a readable CSRF cookie.
 #[utoipa::path(post, path = "/api/v1/auth/login", tag = "accounts", request_body = LoginRequest,
-    responses((status = 200, body = SessionInfo), (status = 401, body = crate::error::Problem)))]
+    responses((status = 200, body = SessionInfo), (status = 401, body = crate::error::Problem),
+        (status = 429, description = "too many failed logins; see Retry-After", body = crate::error::Problem)))]
 pub async fn login(
     State(state): State<AppState>,
+    extensions: axum::http::Extensions,
     ApiJson(req): ApiJson<LoginRequest>,
 ) -> ApiResult<Response> {
-    let user = auth::check_login(&state, &req.username, &req.password)
+    let addr = auth::client_addr(&extensions);
+    let user = auth::check_login(&state, &req.username, &req.password, addr)
         .await?
         .ok_or_else(|| ApiError::unauthorized("wrong username or password"))?;
     let secret = auth::random_secret();

@@ -52,9 +52,6 @@ async fn annotate(
     let (project_id, _) = grasp_sets::project_of_grasp(&state.db, grasp_id).await?;
     who.require(state, project_id, Role::Annotator, "grasp")
         .await?;
-    if comment.len() > 10_000 {
-        return Err(ApiError::unprocessable("a comment has at most 10000 bytes"));
-    }
     let a = annotations::create(&state.db, grasp_id, label, comment, who.user.id).await?;
     Ok((StatusCode::CREATED, Json(a)))
 }
@@ -106,6 +103,14 @@ pub async fn list(
         limit: q.limit,
     }
     .request()?;
+    super::FilterIds {
+        project_id: q.project_id,
+        grasp_set_id: q.grasp_set_id,
+        grasp_id: q.grasp_id,
+        ..Default::default()
+    }
+    .check(&state, &who)
+    .await?;
     let filter = AnnotationFilter {
         project_id: q.project_id,
         grasp_set_id: q.grasp_set_id,

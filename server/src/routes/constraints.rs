@@ -107,6 +107,13 @@ pub async fn list(
         limit: q.limit,
     }
     .request()?;
+    super::FilterIds {
+        project_id: q.project_id,
+        object_id: q.object_id,
+        ..Default::default()
+    }
+    .check(&state, &who)
+    .await?;
     Ok(Json(
         constraints::list(&state.db, who.scope(), q.project_id, q.object_id, &page).await?,
     ))

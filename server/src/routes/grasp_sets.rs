@@ -132,6 +132,13 @@ pub async fn list(
         limit: q.limit,
     }
     .request()?;
+    super::FilterIds {
+        project_id: q.project_id,
+        object_id: q.object_id,
+        ..Default::default()
+    }
+    .check(&state, &who)
+    .await?;
     let filter = GraspSetFilter {
         project_id: q.project_id,
         object_id: q.object_id,

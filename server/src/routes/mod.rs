@@ -103,3 +103,37 @@ pub async fn project_by_ref(state: &AppState, reference: &str) -> ApiResult<i64>
         .map(|p| p.id)
         .ok_or_else(|| ApiError::not_found("project"))
 }
+
+/// The ids a listing is narrowed by. Each must be visible to the caller: a listing
+/// filtered by another project's id answers 404 as a request for that id would, not
+/// an empty page.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FilterIds {
+    pub project_id: Option<i64>,
+    pub object_id: Option<i64>,
+    pub grasp_set_id: Option<i64>,
+    pub grasp_id: Option<i64>,
+}
+
+impl FilterIds {
+    pub async fn check(self, state: &AppState, who: &Principal) -> ApiResult<()> {
+        use capgrasp_store::{grasp_sets, objects};
+        if let Some(p) = self.project_id {
+            who.require(state, p, Role::Viewer, "project").await?;
+        }
+        if let Some(id) = self.object_id {
+            let project = objects::get_object(&state.db, id).await?.project_id;
+            who.require(state, project, Role::Viewer, "object").await?;
+        }
+        if let Some(id) = self.grasp_set_id {
+            let project = grasp_sets::get_grasp_set(&state.db, id).await?.project_id;
+            who.require(state, project, Role::Viewer, "grasp set")
+                .await?;
+        }
+        if let Some(id) = self.grasp_id {
+            let (project, _) = grasp_sets::project_of_grasp(&state.db, id).await?;
+            who.require(state, project, Role::Viewer, "grasp").await?;
+        }
+        Ok(())
+    }
+}

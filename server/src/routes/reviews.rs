@@ -77,6 +77,13 @@ pub async fn list(
         limit: q.limit,
     }
     .request()?;
+    super::FilterIds {
+        project_id: q.project_id,
+        grasp_set_id: q.grasp_set_id,
+        ..Default::default()
+    }
+    .check(&state, &who)
+    .await?;
     Ok(Json(
         reviews::list(&state.db, who.scope(), q.project_id, q.grasp_set_id, &page).await?,
     ))

@@ -45,7 +45,23 @@ impl TestServer {
 
     /// A server over an existing data folder (for restarts).
     pub async fn start_in(dir: &Path) -> Self {
-        let server = app::start(config(dir)).await.expect("server starts");
+        Self::start_in_with(dir, |_| {}).await
+    }
+
+    /// A server with the test configuration changed by `change`, in a temporary folder.
+    pub async fn start_with(change: impl FnOnce(&mut Config)) -> Self {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().to_path_buf();
+        let mut s = Self::start_in_with(&dir, change).await;
+        s._tmp = Some(tmp);
+        s
+    }
+
+    /// A server over `dir` with the test configuration changed by `change`.
+    pub async fn start_in_with(dir: &Path, change: impl FnOnce(&mut Config)) -> Self {
+        let mut c = config(dir);
+        change(&mut c);
+        let server = app::start(c).await.expect("server starts");
         let base = format!("http://{}", server.addr);
         Self {
             server: Some(server),
