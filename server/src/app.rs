@@ -167,7 +167,10 @@ pub fn router(state: AppState) -> Router {
     Router::new()
         .nest("/api/v1", api)
         .route("/api/docs", axum::routing::get(crate::openapi::docs_page))
-        .route("/api/docs.js", axum::routing::get(crate::openapi::docs_script))
+        .route(
+            "/api/docs.js",
+            axum::routing::get(crate::openapi::docs_script),
+        )
         .merge(crate::pages::router())
         .merge(frontend)
         .layer(axum::middleware::from_fn(auth::form_csrf))
@@ -258,8 +261,8 @@ pub async fn start(config: Config) -> anyhow::Result<RunningServer> {
     })
 }
 
-/// Serve `app` on `listener` until `stopping` turns true, then wait for the open
-/// connections to finish their requests. HTTP/1 connections get `header_timeout` to
+/// Serve `app` over HTTP/1.1 on `listener` until `stopping` turns true, then wait for
+/// the open connections to finish their requests. A connection gets `header_timeout` to
 /// send each request head (the first, and the next one on a keep-alive connection);
 /// each request carries the peer's address as `ConnectInfo<SocketAddr>`.
 pub async fn serve(
@@ -268,20 +271,13 @@ pub async fn serve(
     header_timeout: Duration,
     mut stopping: watch::Receiver<bool>,
 ) -> std::io::Result<()> {
-    use hyper_util::rt::{TokioExecutor, TokioIo, TokioTimer};
-    use hyper_util::server::conn::auto;
+    use hyper_util::rt::{TokioIo, TokioTimer};
     use tower::ServiceExt as _;
 
-    let mut builder = auto::Builder::new(TokioExecutor::new());
+    let mut builder = hyper::server::conn::http1::Builder::new();
     builder
-        .http1()
         .timer(TokioTimer::new())
         .header_read_timeout(header_timeout);
-    builder
-        .http2()
-        .timer(TokioTimer::new())
-        .keep_alive_interval(Some(header_timeout))
-        .keep_alive_timeout(header_timeout);
     let graceful = hyper_util::server::graceful::GracefulShutdown::new();
     loop {
         let (stream, peer) = tokio::select! {
@@ -297,13 +293,16 @@ pub async fn serve(
             _ = stopping.wait_for(|s| *s) => break,
         };
         let app = app.clone();
-        let service = hyper::service::service_fn(move |mut req: hyper::Request<hyper::body::Incoming>| {
-            req.extensions_mut()
-                .insert(axum::extract::ConnectInfo(peer));
-            app.clone().oneshot(req)
-        });
-        let conn = builder.serve_connection_with_upgrades(TokioIo::new(stream), service);
-        let conn = graceful.watch(conn.into_owned());
+        let service =
+            hyper::service::service_fn(move |mut req: hyper::Request<hyper::body::Incoming>| {
+                req.extensions_mut()
+                    .insert(axum::extract::ConnectInfo(peer));
+                app.clone().oneshot(req)
+            });
+        let conn = builder
+            .serve_connection(TokioIo::new(stream), service)
+            .with_upgrades();
+        let conn = graceful.watch(conn);
         tokio::spawn(async move {
             if let Err(e) = conn.await {
                 tracing::debug!(error = %e, %peer, "connection ended with an error");

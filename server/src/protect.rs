@@ -113,7 +113,8 @@ impl HttpBody for TimedBody {
             this.idle_sleep.as_mut().reset(next);
             return Poll::Ready(frame);
         }
-        if this.deadline.as_mut().poll(cx).is_ready() || this.idle_sleep.as_mut().poll(cx).is_ready()
+        if this.deadline.as_mut().poll(cx).is_ready()
+            || this.idle_sleep.as_mut().poll(cx).is_ready()
         {
             this.timed_out.store(true, Ordering::Relaxed);
             return Poll::Ready(Some(Err(axum::Error::new("the request body timed out"))));

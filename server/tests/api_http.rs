@@ -387,7 +387,13 @@ async fn bad_requests_get_problem_documents() {
     let parts = std::fs::read_dir(s.dir.join("blobs/tmp"))
         .unwrap()
         .flat_map(|d| std::fs::read_dir(d.unwrap().path()).unwrap())
-        .filter(|f| f.as_ref().unwrap().path().extension().is_some_and(|e| e == "part"))
+        .filter(|f| {
+            f.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|e| e == "part")
+        })
         .count();
     assert_eq!(parts, 0, "no partial uploads left");
 }

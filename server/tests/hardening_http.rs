@@ -56,7 +56,10 @@ async fn read_until_closed(stream: &mut TcpStream, limit: Duration) -> (String, 
             Ok(Ok(n)) => got.extend_from_slice(&buf[..n]),
         }
     }
-    (String::from_utf8_lossy(&got).into_owned(), started.elapsed())
+    (
+        String::from_utf8_lossy(&got).into_owned(),
+        started.elapsed(),
+    )
 }
 
 async fn login(s: &TestServer, password: &str, username: &str) -> reqwest::Response {
@@ -115,7 +118,10 @@ async fn an_idempotency_key_left_in_flight_by_a_dead_process_runs_on_retry() {
     )
     .await
     .unwrap();
-    assert!(matches!(claim, capgrasp_store::idempotency::Claim::Fresh(_)));
+    assert!(matches!(
+        claim,
+        capgrasp_store::idempotency::Claim::Fresh(_)
+    ));
     db.close().await;
 
     let mut s = start_with(tmp.path(), |_| {}).await;
@@ -128,7 +134,11 @@ async fn an_idempotency_key_left_in_flight_by_a_dead_process_runs_on_retry() {
     if claimed.elapsed() < lease {
         // Within the dead process's lease a retry is told when to come back.
         assert_eq!(r.status(), StatusCode::CONFLICT);
-        let wait: u64 = r.headers()["retry-after"].to_str().unwrap().parse().unwrap();
+        let wait: u64 = r.headers()["retry-after"]
+            .to_str()
+            .unwrap()
+            .parse()
+            .unwrap();
         assert!((1..=2).contains(&wait), "Retry-After {wait}");
         tokio::time::sleep(lease.saturating_sub(claimed.elapsed()) + Duration::from_millis(200))
             .await;
@@ -222,7 +232,10 @@ async fn a_worker_opening_the_blob_store_keeps_the_servers_running_upload() {
         .unwrap();
     let deadline = Instant::now() + Duration::from_secs(30);
     while folders().len() == before.len() {
-        assert!(Instant::now() < deadline, "the worker made no temporary folder");
+        assert!(
+            Instant::now() < deadline,
+            "the worker made no temporary folder"
+        );
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
     let worker_folder = folders().difference(&before).next().unwrap().clone();
@@ -230,8 +243,14 @@ async fn a_worker_opening_the_blob_store_keeps_the_servers_running_upload() {
     worker.wait().unwrap();
     assert!(worker_folder.exists(), "SIGKILL leaves it behind");
     let next = capgrasp_store::BlobStore::open(s.dir.join("blobs")).unwrap();
-    assert!(!worker_folder.exists(), "a dead process's folder is removed");
-    assert!(before.iter().all(|f| f.exists()), "the server's folder is kept");
+    assert!(
+        !worker_folder.exists(),
+        "a dead process's folder is removed"
+    );
+    assert!(
+        before.iter().all(|f| f.exists()),
+        "the server's folder is kept"
+    );
     drop(next);
 }
 
@@ -317,9 +336,17 @@ async fn cookie_requests_need_the_csrf_token_whatever_the_content_type() {
     // Body-less form posts (these passed before), and other content types.
     for (path, ct, body) in [
         ("/auth/logout", form, ""),
-        ("/jobs/0195f1a2-0000-7000-8000-000000000000/cancel", form, ""),
+        (
+            "/jobs/0195f1a2-0000-7000-8000-000000000000/cancel",
+            form,
+            "",
+        ),
         ("/auth/logout", Some("text/plain"), "x"),
-        ("/auth/logout", Some("multipart/form-data; boundary=b"), "--b--\r\n"),
+        (
+            "/auth/logout",
+            Some("multipart/form-data; boundary=b"),
+            "--b--\r\n",
+        ),
         ("/auth/logout", None, ""),
         ("/auth/logout", form, "csrf_token=forged"),
         ("/auth/logout", form, &format!("csrf_token={}", &csrf[..63])),
@@ -372,6 +399,12 @@ async fn half_sent_headers_and_idle_connections_are_closed() {
         .unwrap();
     let (_, took) = read_until_closed(&mut c, Duration::from_secs(5)).await;
     assert!(took >= Duration::from_millis(900), "closed after {took:?}");
+    // Fewer bytes than it takes to tell HTTP/1 from HTTP/2, and a silent connection.
+    for start in [&b"GET /"[..], &b""[..]] {
+        let mut c = TcpStream::connect(addr_of(&s)).await.unwrap();
+        c.write_all(start).await.unwrap();
+        read_until_closed(&mut c, Duration::from_secs(5)).await;
+    }
     // A keep-alive connection with nothing more to ask.
     let mut c = TcpStream::connect(addr_of(&s)).await.unwrap();
     c.write_all(b"GET /api/v1/health HTTP/1.1\r\nHost: x\r\n\r\n")
@@ -427,7 +460,13 @@ async fn stalled_and_trickled_bodies_time_out_and_leave_no_temporary_file() {
     let parts = std::fs::read_dir(s.dir.join("blobs/tmp"))
         .unwrap()
         .flat_map(|d| std::fs::read_dir(d.unwrap().path()).unwrap())
-        .filter(|f| f.as_ref().unwrap().path().extension().is_some_and(|e| e == "part"))
+        .filter(|f| {
+            f.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|e| e == "part")
+        })
         .count();
     assert_eq!(parts, 0);
 }
@@ -664,7 +703,11 @@ async fn failed_logins_for_one_user_are_held_back_with_retry_after() {
     }
     // Held back now, even with the right password, before it is checked.
     let r = login(&s, ADMIN_PASSWORD, "admin").await;
-    let wait: u64 = r.headers()["retry-after"].to_str().unwrap().parse().unwrap();
+    let wait: u64 = r.headers()["retry-after"]
+        .to_str()
+        .unwrap()
+        .parse()
+        .unwrap();
     let p = problem(r, StatusCode::TOO_MANY_REQUESTS).await;
     assert_eq!(p["type"], "urn:capgrasp:problem:too-many-requests");
     assert!((1..=2).contains(&wait), "Retry-After {wait}");
@@ -759,7 +802,10 @@ async fn the_dashboard_login_needs_its_csrf_token_and_follows_only_safe_next_pat
     assert_eq!(page.status(), StatusCode::OK);
     let html = page.text().await.unwrap();
     assert!(html.contains(&format!(r#"name="login_csrf" value="{token}""#)));
-    assert!(html.contains(r#"name="next" value="/dash/methods""#), "{html}");
+    assert!(
+        html.contains(r#"name="next" value="/dash/methods""#),
+        "{html}"
+    );
     // A token that is not the cookie's.
     let r = s
         .client
@@ -860,7 +906,10 @@ async fn tokens_record_when_they_were_last_used() {
     let s = TestServer::start().await;
     let token = s.user("tess", None).await;
     let mine = json_ok(s.get(&token, "/tokens").send().await.unwrap()).await;
-    let used = mine[0]["last_used_at"].as_str().expect("last_used_at is set").to_string();
+    let used = mine[0]["last_used_at"]
+        .as_str()
+        .expect("last_used_at is set")
+        .to_string();
     // Within a minute the stored time is not rewritten on every request.
     let again = json_ok(s.get(&token, "/tokens").send().await.unwrap()).await;
     assert_eq!(again[0]["last_used_at"], used.as_str());

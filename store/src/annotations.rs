@@ -3,8 +3,8 @@
 use serde::{Deserialize, Serialize};
 use sqlx::FromRow;
 
-use crate::text::{self, TextKind};
 use crate::page::{Page, PageRequest};
+use crate::text::{self, TextKind};
 use crate::{Db, Scope, StoreError};
 
 #[derive(

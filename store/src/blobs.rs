@@ -111,10 +111,7 @@ impl BlobStore {
 
     /// Start writing a new blob.
     pub async fn writer(&self) -> io::Result<BlobWriter> {
-        let tmp_path = self
-            .tmp
-            .path
-            .join(format!("{}.part", uuid::Uuid::new_v4()));
+        let tmp_path = self.tmp.path.join(format!("{}.part", uuid::Uuid::new_v4()));
         let file = tokio::fs::File::create(&tmp_path).await?;
         Ok(BlobWriter {
             file: Some(file),
@@ -262,7 +259,10 @@ mod tests {
         assert!(upload.temp_path().exists(), "a running upload is kept");
         upload.write(b"second half").await.unwrap();
         let blob = upload.finish(&server).await.unwrap();
-        assert_eq!(std::fs::read(&blob.path).unwrap(), b"first half second half");
+        assert_eq!(
+            std::fs::read(&blob.path).unwrap(),
+            b"first half second half"
+        );
 
         // Dropping a store removes its own folder only.
         let worker_tmp = worker.temp_dir().to_path_buf();

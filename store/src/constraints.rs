@@ -7,8 +7,8 @@ use serde::{Deserialize, Serialize};
 use sqlx::sqlite::SqliteRow;
 use sqlx::{FromRow, Row};
 
-use crate::text::{self, TextKind};
 use crate::page::{Page, PageRequest};
+use crate::text::{self, TextKind};
 use crate::{Db, Scope, StoreError};
 
 /// The frame a cone axis is expressed in.
@@ -182,7 +182,11 @@ pub async fn update(
     change: &ConstraintUpdate,
     user_id: i64,
 ) -> Result<Constraint, StoreError> {
-    text::check_opt("the constraint's name", TextKind::Name, change.name.as_deref())?;
+    text::check_opt(
+        "the constraint's name",
+        TextKind::Name,
+        change.name.as_deref(),
+    )?;
     let mut tx = crate::begin_immediate(db).await?;
     let sql = format!("SELECT {COLUMNS} FROM constraints WHERE id = ?");
     let current = sqlx::query_as::<_, Constraint>(sqlx::AssertSqlSafe(sql))

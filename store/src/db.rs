@@ -63,9 +63,7 @@ impl std::str::FromStr for Durability {
         match s.trim().to_ascii_lowercase().as_str() {
             "normal" => Ok(Self::Normal),
             "full" => Ok(Self::Full),
-            other => Err(format!(
-                "durability {other:?} is not one of: normal, full"
-            )),
+            other => Err(format!("durability {other:?} is not one of: normal, full")),
         }
     }
 }

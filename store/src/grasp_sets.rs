@@ -5,8 +5,8 @@ use serde::{Deserialize, Serialize};
 use sqlx::sqlite::SqliteRow;
 use sqlx::{FromRow, Row, SqliteConnection};
 
-use crate::text::{self, TextKind};
 use crate::page::{Page, PageRequest};
+use crate::text::{self, TextKind};
 use crate::{Db, Scope, StoreError};
 
 /// Where a grasp set is in team review.
@@ -426,7 +426,11 @@ pub async fn update_grasp_set(
     change: &GraspSetUpdate,
     user_id: i64,
 ) -> Result<GraspSet, StoreError> {
-    text::check_opt("the grasp set's name", TextKind::Name, change.name.as_deref())?;
+    text::check_opt(
+        "the grasp set's name",
+        TextKind::Name,
+        change.name.as_deref(),
+    )?;
     if let Some(params) = &change.params {
         text::check_json("params", params)?;
     }

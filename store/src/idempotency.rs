@@ -217,13 +217,17 @@ mod tests {
         // Live and renewed: a retry waits.
         assert!(renew(&db, &first).await.unwrap());
         assert!(matches!(
-            claim(&db, user.id, "k", "POST", "/x", "h", short).await.unwrap(),
+            claim(&db, user.id, "k", "POST", "/x", "h", short)
+                .await
+                .unwrap(),
             Claim::InFlight { .. }
         ));
         // A different request with the key is a mismatch, expired or not.
         tokio::time::sleep(Duration::from_millis(400)).await;
         assert!(matches!(
-            claim(&db, user.id, "k", "POST", "/y", "h", short).await.unwrap(),
+            claim(&db, user.id, "k", "POST", "/y", "h", short)
+                .await
+                .unwrap(),
             Claim::Mismatch
         ));
         // The holder stopped renewing (it died): the same request takes the key over.
@@ -240,7 +244,10 @@ mod tests {
         complete(&db, &second, 201, Some("application/json"), b"new")
             .await
             .unwrap();
-        match claim(&db, user.id, "k", "POST", "/x", "h", short).await.unwrap() {
+        match claim(&db, user.id, "k", "POST", "/x", "h", short)
+            .await
+            .unwrap()
+        {
             Claim::Replay { status, body, .. } => {
                 assert_eq!(status, 201);
                 assert_eq!(body, b"new");

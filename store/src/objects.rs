@@ -5,8 +5,8 @@ use serde::Serialize;
 use sqlx::sqlite::SqliteRow;
 use sqlx::{FromRow, Row};
 
-use crate::text::{self, TextKind};
 use crate::page::{Page, PageRequest};
+use crate::text::{self, TextKind};
 use crate::{Db, Scope, StoreError};
 
 #[derive(Debug, Clone, Serialize, utoipa::ToSchema)]

@@ -107,7 +107,11 @@ pub async fn create_project(
         ));
     }
     crate::text::check("the project's name", TextKind::Name, name)?;
-    crate::text::check("the project's description", TextKind::Description, description)?;
+    crate::text::check(
+        "the project's description",
+        TextKind::Description,
+        description,
+    )?;
     let mut tx = crate::begin_immediate(db).await?;
     let project = sqlx::query_as::<_, Project>(
         "INSERT INTO projects (name, description, created_by) VALUES (?, ?, ?)

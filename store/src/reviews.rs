@@ -4,9 +4,9 @@
 use serde::{Deserialize, Serialize};
 use sqlx::FromRow;
 
-use crate::text::{self, TextKind};
 use crate::grasp_sets::ReviewState;
 use crate::page::{Page, PageRequest};
+use crate::text::{self, TextKind};
 use crate::{Db, Scope, StoreError};
 
 #[derive(

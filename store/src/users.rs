@@ -219,11 +219,14 @@ pub async fn user_for_token(db: &Db, secret: &str) -> Result<Option<User>, Store
     .fetch_optional(db)
     .await?;
     let Some(row) = row else { return Ok(None) };
-    let stale_before = (chrono::Utc::now()
-        - chrono::Duration::seconds(LAST_USED_RESOLUTION_SECS))
-    .format("%Y-%m-%dT%H:%M:%S%.3fZ")
-    .to_string();
-    if row.last_used_at.as_deref().is_none_or(|t| t < stale_before.as_str()) {
+    let stale_before = (chrono::Utc::now() - chrono::Duration::seconds(LAST_USED_RESOLUTION_SECS))
+        .format("%Y-%m-%dT%H:%M:%S%.3fZ")
+        .to_string();
+    if row
+        .last_used_at
+        .as_deref()
+        .is_none_or(|t| t < stale_before.as_str())
+    {
         sqlx::query(
             "UPDATE api_tokens SET last_used_at = ?
              WHERE id = ? AND (last_used_at IS NULL OR last_used_at < ?)",

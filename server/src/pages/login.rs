@@ -47,9 +47,7 @@ fn is_dash_path(n: &str) -> bool {
         || ["/dash/", "/dash?", "/dash#"]
             .iter()
             .any(|p| n.starts_with(p));
-    under_dash
-        && n.len() <= 2048
-        && n.bytes().all(|b| b.is_ascii_graphic() && b != b'\\')
+    under_dash && n.len() <= 2048 && n.bytes().all(|b| b.is_ascii_graphic() && b != b'\\')
 }
 
 fn login_cookie(state: &AppState, value: &str, max_age: i64) -> PageResult<HeaderValue> {
@@ -83,7 +81,10 @@ fn login_page(
     Ok(res)
 }
 
-pub async fn form(State(state): State<AppState>, Query(q): Query<NextParam>) -> PageResult<Response> {
+pub async fn form(
+    State(state): State<AppState>,
+    Query(q): Query<NextParam>,
+) -> PageResult<Response> {
     login_page(&state, StatusCode::OK, safe_next(q.next.as_deref()), None)
 }
 
