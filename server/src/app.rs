@@ -12,12 +12,13 @@ use axum::extract::DefaultBodyLimit;
 use axum::http::StatusCode;
 use axum::response::Html;
 use capgrasp_jobs::{Queue, QueueConfig, WorkerConfig, WorkerPool};
-use capgrasp_store::{BlobStore, Db};
+use capgrasp_store::{BlobStore, Db, Durability};
 use tokio::net::TcpListener;
 use tokio::sync::watch;
 use tower_http::trace::TraceLayer;
 
-use crate::{idempotency, routes, seed};
+use crate::throttle::{LoginThrottle, LoginThrottleConfig};
+use crate::{auth, idempotency, protect, routes, seed};
 
 /// Everything `capgrasp serve` can be told.
 #[derive(Debug, Clone)]
@@ -50,6 +51,21 @@ pub struct Config {
     pub max_concurrent_parses: usize,
     /// How long an upload waits for a parse slot before it gets 503 with Retry-After.
     pub parse_wait: Duration,
+    /// Time a client has to send a complete request head, counted from when the server
+    /// starts waiting for it: after the connection opens, and between the requests of a
+    /// keep-alive connection (so it is the idle timeout of those too).
+    pub header_timeout: Duration,
+    /// The longest pause between two chunks of a request body.
+    pub body_idle_timeout: Duration,
+    /// The longest time a whole request body may take.
+    pub body_timeout: Duration,
+    /// How long an Idempotency-Key stays "in flight" without its process renewing it
+    /// (a retry after a crash runs once it has passed).
+    pub idempotency_lease: Duration,
+    /// `synchronous=NORMAL` or `FULL` for the database.
+    pub durability: Durability,
+    /// When failed logins start to be held back.
+    pub login_throttle: LoginThrottleConfig,
 }
 
 impl Config {
@@ -72,6 +88,12 @@ impl Config {
                 .map_or(1, |n| n.get())
                 .clamp(1, 4),
             parse_wait: Duration::from_secs(30),
+            header_timeout: Duration::from_secs(30),
+            body_idle_timeout: Duration::from_secs(30),
+            body_timeout: Duration::from_secs(15 * 60),
+            idempotency_lease: Duration::from_secs(30),
+            durability: Durability::default(),
+            login_throttle: LoginThrottleConfig::default(),
         }
     }
 
@@ -89,6 +111,8 @@ pub struct AppState {
     pub blobs: BlobStore,
     pub queue: Queue,
     pub config: Arc<Config>,
+    /// Failed logins per username and address.
+    pub login_throttle: Arc<LoginThrottle>,
     /// Flips to true when the server begins to stop; long-lived responses (SSE) end.
     pub stopping: watch::Receiver<bool>,
     stop: Arc<watch::Sender<bool>>,
@@ -111,7 +135,7 @@ pub async fn open_state(config: Config) -> anyhow::Result<AppState> {
             config.data_dir.display()
         )
     })?;
-    let db = capgrasp_store::connect(&config.database_url())
+    let db = capgrasp_store::connect_with(&config.database_url(), config.durability)
         .await
         .with_context(|| format!("cannot open the database {}", config.database_url()))?;
     let blobs =
@@ -131,17 +155,20 @@ pub async fn open_state(config: Config) -> anyhow::Result<AppState> {
         db,
         blobs,
         queue,
+        login_throttle: Arc::new(LoginThrottle::new(config.login_throttle.clone())),
         config: Arc::new(config),
         stopping,
         stop: Arc::new(stop),
     })
 }
 
-/// The whole HTTP surface: the API under `/api/v1`, the API page, and the frontend.
+/// The whole HTTP surface: the API under `/api/v1`, the API page, the dashboards and
+/// the frontend, behind the protections every request passes (outermost first):
+/// tracing, security headers, the early 413 on a declared length over the limit, body
+/// timeouts, and the reading of a form's CSRF token for cookie-authenticated posts.
 pub fn router(state: AppState) -> Router {
-    let body_limit = usize::try_from(state.config.max_upload_bytes)
-        .unwrap_or(usize::MAX)
-        .saturating_add(1024 * 1024);
+    let body_limit =
+        usize::try_from(protect::body_limit(state.config.max_upload_bytes)).unwrap_or(usize::MAX);
     let api = routes::api_router()
         .layer(axum::middleware::from_fn_with_state(
             state.clone(),
@@ -156,8 +183,22 @@ pub fn router(state: AppState) -> Router {
     Router::new()
         .nest("/api/v1", api)
         .route("/api/docs", axum::routing::get(crate::openapi::docs_page))
+        .route(
+            "/api/docs.js",
+            axum::routing::get(crate::openapi::docs_script),
+        )
         .merge(crate::pages::router())
         .merge(frontend)
+        .layer(axum::middleware::from_fn(auth::form_csrf))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            protect::body_timeouts,
+        ))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            protect::declared_length,
+        ))
+        .layer(axum::middleware::from_fn(protect::security_headers))
         .layer(TraceLayer::new_for_http())
         .with_state(state)
 }
@@ -210,15 +251,10 @@ pub async fn start(config: Config) -> anyhow::Result<RunningServer> {
         .await
         .with_context(|| format!("cannot listen on {bind}"))?;
     let addr = listener.local_addr()?;
-    let mut stopped = state.stopping.clone();
+    let stopped = state.stopping.clone();
     let app = router(state.clone());
-    let http = tokio::spawn(async move {
-        axum::serve(listener, app)
-            .with_graceful_shutdown(async move {
-                let _ = stopped.wait_for(|s| *s).await;
-            })
-            .await
-    });
+    let header_timeout = state.config.header_timeout;
+    let http = tokio::spawn(serve(listener, app, header_timeout, stopped));
     let worker_count = workers;
     let workers = if workers > 0 {
         Some(WorkerPool::start(
@@ -239,6 +275,59 @@ pub async fn start(config: Config) -> anyhow::Result<RunningServer> {
         http,
         workers,
     })
+}
+
+/// Serve `app` over HTTP/1.1 on `listener` until `stopping` turns true, then wait for
+/// the open connections to finish their requests. A connection gets `header_timeout` to
+/// send each request head (the first, and the next one on a keep-alive connection);
+/// each request carries the peer's address as `ConnectInfo<SocketAddr>`.
+pub async fn serve(
+    listener: TcpListener,
+    app: Router,
+    header_timeout: Duration,
+    mut stopping: watch::Receiver<bool>,
+) -> std::io::Result<()> {
+    use hyper_util::rt::{TokioIo, TokioTimer};
+    use tower::ServiceExt as _;
+
+    let mut builder = hyper::server::conn::http1::Builder::new();
+    builder
+        .timer(TokioTimer::new())
+        .header_read_timeout(header_timeout);
+    let graceful = hyper_util::server::graceful::GracefulShutdown::new();
+    loop {
+        let (stream, peer) = tokio::select! {
+            accepted = listener.accept() => match accepted {
+                Ok(c) => c,
+                Err(e) => {
+                    // Out of file descriptors and the like: wait instead of spinning.
+                    tracing::warn!(error = %e, "accepting a connection failed");
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                    continue;
+                }
+            },
+            _ = stopping.wait_for(|s| *s) => break,
+        };
+        let app = app.clone();
+        let service =
+            hyper::service::service_fn(move |mut req: hyper::Request<hyper::body::Incoming>| {
+                req.extensions_mut()
+                    .insert(axum::extract::ConnectInfo(peer));
+                app.clone().oneshot(req)
+            });
+        let conn = builder
+            .serve_connection(TokioIo::new(stream), service)
+            .with_upgrades();
+        let conn = graceful.watch(conn);
+        tokio::spawn(async move {
+            if let Err(e) = conn.await {
+                tracing::debug!(error = %e, %peer, "connection ended with an error");
+            }
+        });
+    }
+    drop(listener);
+    graceful.shutdown().await;
+    Ok(())
 }
 
 /// Resolves on ctrl-c or SIGTERM.

@@ -61,6 +61,20 @@ impl ApiError {
         }
     }
 
+    /// Too many attempts: 429 with `Retry-After`.
+    pub fn too_many_requests(detail: impl Into<String>, retry_after: std::time::Duration) -> Self {
+        let mut e = Self::new(
+            StatusCode::TOO_MANY_REQUESTS,
+            "too-many-requests",
+            "Too many attempts",
+            detail,
+        );
+        // Whole seconds, rounded up, at least one.
+        let secs = retry_after.as_secs() + u64::from(retry_after.subsec_nanos() > 0);
+        e.retry_after = Some(secs.max(1));
+        e
+    }
+
     pub fn bad_request(detail: impl Into<String>) -> Self {
         Self::new(
             StatusCode::BAD_REQUEST,

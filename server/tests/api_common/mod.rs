@@ -58,6 +58,13 @@ impl TestServer {
         Self::start_config(config(dir)).await
     }
 
+    /// A server over `dir` with the test configuration changed by `change`.
+    pub async fn start_in_with(dir: &Path, change: impl FnOnce(&mut Config)) -> Self {
+        let mut c = config(dir);
+        change(&mut c);
+        Self::start_config(c).await
+    }
+
     async fn start_config(config: Config) -> Self {
         let dir = config.data_dir.clone();
         let server = app::start(config).await.expect("server starts");
