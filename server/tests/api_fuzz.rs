@@ -313,8 +313,7 @@ impl Gen<'_> {
             ],
         };
         let non_null: Vec<&String> = types.iter().filter(|t| *t != "null").collect();
-        let ty = if non_null.is_empty() || (types.len() > non_null.len() && self.rng.chance(0.1))
-        {
+        let ty = if non_null.is_empty() || (types.len() > non_null.len() && self.rng.chance(0.1)) {
             "null".to_string()
         } else {
             (*self.rng.pick(&non_null)).clone()
@@ -447,6 +446,69 @@ struct Caller {
     sees_b: bool,
 }
 
+/// The server under test, with job workers off: jobs are queued, never run (the fuzzer
+/// tests the API, not the kinds' CPU time).
+struct Fuzzed {
+    server: Option<app::RunningServer>,
+    base: String,
+    client: reqwest::Client,
+}
+
+impl Fuzzed {
+    fn url(&self, path: &str) -> String {
+        format!("{}/api/v1{path}", self.base)
+    }
+
+    fn get(&self, token: &str, path: &str) -> reqwest::RequestBuilder {
+        self.client.get(self.url(path)).bearer_auth(token)
+    }
+
+    fn post(&self, token: &str, path: &str, body: &Value) -> reqwest::RequestBuilder {
+        self.client
+            .post(self.url(path))
+            .bearer_auth(token)
+            .json(body)
+    }
+
+    /// A new user with `role` in `project`; returns their API token.
+    async fn user(&self, name: &str, project: i64, role: &str) -> String {
+        created(
+            self.post(
+                ADMIN_TOKEN,
+                "/users",
+                &json!({"username": name, "password": "password-of-user"}),
+            )
+            .send()
+            .await
+            .unwrap(),
+        )
+        .await;
+        created(
+            self.post(
+                ADMIN_TOKEN,
+                &format!("/projects/{project}/members"),
+                &json!({"username": name, "role": role}),
+            )
+            .send()
+            .await
+            .unwrap(),
+        )
+        .await;
+        let v = created(
+            self.post(
+                ADMIN_TOKEN,
+                "/tokens",
+                &json!({"name": "fuzz", "username": name}),
+            )
+            .send()
+            .await
+            .unwrap(),
+        )
+        .await;
+        v["token"].as_str().unwrap().to_string()
+    }
+}
+
 /// A request as sent, for the failure report.
 #[derive(Debug)]
 struct Sent {
@@ -464,7 +526,7 @@ enum Body {
 }
 
 fn raw_number(rng: &mut Rng) -> &'static str {
-    rng.pick(&[
+    *rng.pick(&[
         "1e999",
         "-1e999",
         "123456789012345678901234567890",
@@ -505,7 +567,13 @@ fn request(
     if rng.chance(0.04) {
         let op = rng.pick(ops);
         let method = rng
-            .pick(&[Method::PUT, Method::DELETE, Method::PATCH, Method::POST, Method::GET])
+            .pick(&[
+                Method::PUT,
+                Method::DELETE,
+                Method::PATCH,
+                Method::POST,
+                Method::GET,
+            ])
             .clone();
         let path = op
             .path
@@ -564,9 +632,9 @@ fn request(
                 parts.push(("project".into(), text.into_bytes(), false));
             }
             if g.rng.chance(0.4) {
-                let scale = g
-                    .rng
-                    .pick(&["1", "0.001", "0", "-1", "NaN", "inf", "1e300", "1e-300", "x"]);
+                let scale = g.rng.pick(&[
+                    "1", "0.001", "0", "-1", "NaN", "inf", "1e300", "1e-300", "x",
+                ]);
                 parts.push(("scale".into(), scale.as_bytes().to_vec(), false));
             }
             if g.rng.chance(0.05) {
@@ -615,7 +683,10 @@ fn request(
                 text = text.replacen(&format!("\"{RAW}\""), n, 1);
             }
             match g.rng.below(40) {
-                0 => Body::Raw(text[..text.len() / 2].to_string(), "application/json"),
+                0 => {
+                    let half: String = text.chars().take(text.chars().count() / 2).collect();
+                    Body::Raw(half, "application/json")
+                }
                 1 => Body::Raw(text, "text/plain"),
                 2 => Body::Raw("[1,2,3]".into(), "application/json"),
                 _ => Body::Json(text),
@@ -678,7 +749,7 @@ async fn created(r: reqwest::Response) -> Value {
 
 /// Project A with four users of every role, project B (all its text carrying MARK)
 /// with its admin; the pools of their records.
-async fn setup(s: &TestServer) -> (Vec<Caller>, Pools, i64) {
+async fn setup(s: &Fuzzed) -> (Vec<Caller>, Pools, i64) {
     let mut pools = Pools::default();
     let mut callers = Vec::new();
     for (who, project_name) in [("a", "fuzz-alpha"), ("b", "fuzz-beta")] {
@@ -687,11 +758,12 @@ async fn setup(s: &TestServer) -> (Vec<Caller>, Pools, i64) {
         } else {
             project_name.to_string()
         };
+        let description = if who == "b" { MARK } else { "" };
         let project = created(
             s.post(
                 ADMIN_TOKEN,
                 "/projects",
-                &json!({"name": name, "description": if who == "b" { MARK } else { "" }}),
+                &json!({"name": name, "description": description}),
             )
             .send()
             .await
@@ -755,7 +827,9 @@ async fn setup(s: &TestServer) -> (Vec<Caller>, Pools, i64) {
                 .unwrap(),
             )
             .await;
-            pool.entry("grasp-sets").or_default().push(set["id"].clone());
+            pool.entry("grasp-sets")
+                .or_default()
+                .push(set["id"].clone());
             for g in set["grasps"].as_array().unwrap() {
                 pool.entry("grasps").or_default().push(g["id"].clone());
             }
@@ -792,7 +866,7 @@ async fn setup(s: &TestServer) -> (Vec<Caller>, Pools, i64) {
                 ("fz-reviewer", "reviewer"),
                 ("fz-admin", "admin"),
             ] {
-                let token = s.user(user, Some((project, role))).await;
+                let token = s.user(user, project, role).await;
                 callers.push(Caller {
                     name: user,
                     user: Some(user),
@@ -801,7 +875,7 @@ async fn setup(s: &TestServer) -> (Vec<Caller>, Pools, i64) {
                 });
             }
         } else {
-            let token = s.user("fz-b-admin", Some((project, "admin"))).await;
+            let token = s.user("fz-b-admin", project, "admin").await;
             callers.push(Caller {
                 name: "fz-b-admin",
                 user: Some("fz-b-admin"),
@@ -825,11 +899,7 @@ async fn setup(s: &TestServer) -> (Vec<Caller>, Pools, i64) {
     let tokens = created(s.get(ADMIN_TOKEN, "/tokens").send().await.unwrap()).await;
     if let Some(items) = tokens["items"].as_array().or(tokens.as_array()) {
         for t in items {
-            pools
-                .b
-                .entry("tokens")
-                .or_default()
-                .push(t["id"].clone());
+            pools.b.entry("tokens").or_default().push(t["id"].clone());
         }
     }
     let b_project = pools.b["projects"][0].as_i64().unwrap();
@@ -837,7 +907,7 @@ async fn setup(s: &TestServer) -> (Vec<Caller>, Pools, i64) {
 }
 
 /// A new token for a caller whose token the fuzzer revoked.
-async fn remint(s: &TestServer, caller: &mut Caller) {
+async fn remint(s: &Fuzzed, caller: &mut Caller) {
     let Some(user) = caller.user else { return };
     let me = s
         .client
@@ -882,24 +952,25 @@ async fn random_requests_from_the_openapi_document_never_fail_or_leak() {
 
     let tmp = tempfile::tempdir().unwrap();
     let mut config = api_common::config(tmp.path());
-    // Jobs are queued, never run: the fuzzer tests the API, not the kinds' CPU time.
     config.workers = 0;
     let server = app::start(config).await.expect("server starts");
     let base = format!("http://{}", server.addr);
-    let mut s = TestServer {
+    let mut s = Fuzzed {
         server: Some(server),
         base,
         client: reqwest::Client::builder()
             .timeout(Duration::from_secs(30))
             .build()
             .unwrap(),
-        dir: tmp.path().to_path_buf(),
-        _tmp: None,
     };
 
     let spec = json_ok(s.client.get(s.url("/openapi.json")).send().await.unwrap()).await;
     let ops = operations(&spec);
-    assert!(ops.len() > 40, "the document lists {} operations", ops.len());
+    assert!(
+        ops.len() > 40,
+        "the document lists {} operations",
+        ops.len()
+    );
     let (mut callers, mut pools, b_project) = setup(&s).await;
     let files = upload_files();
     let mut rng = Rng(seed);
@@ -943,7 +1014,13 @@ async fn random_requests_from_the_openapi_document_never_fail_or_leak() {
                     "multipart {:?}",
                     parts
                         .iter()
-                        .map(|(n, b, _)| (n.clone(), String::from_utf8_lossy(b).chars().take(60).collect::<String>()))
+                        .map(|(n, b, _)| (
+                            n.clone(),
+                            String::from_utf8_lossy(b)
+                                .chars()
+                                .take(60)
+                                .collect::<String>()
+                        ))
                         .collect::<Vec<_>>()
                 );
                 let mut form = reqwest::multipart::Form::new();
@@ -987,8 +1064,7 @@ async fn random_requests_from_the_openapi_document_never_fail_or_leak() {
                 }
             }
         };
-        if status.is_server_error() && !(status == StatusCode::SERVICE_UNAVAILABLE && retry_after)
-        {
+        if status.is_server_error() && !(status == StatusCode::SERVICE_UNAVAILABLE && retry_after) {
             failures.push(format!(
                 "{status} for {sent:?}: {}",
                 text.chars().take(300).collect::<String>()
@@ -1030,7 +1106,7 @@ async fn random_requests_from_the_openapi_document_never_fail_or_leak() {
     eprintln!("api_fuzz: {count} requests, by status {statuses:?}");
     // The server still answers after all that.
     json_ok(s.client.get(s.url("/health")).send().await.unwrap()).await;
-    s.stop().await;
+    s.server.take().unwrap().shutdown().await.unwrap();
     assert!(
         failures.is_empty(),
         "seed {seed}: {} failures:\n{}",

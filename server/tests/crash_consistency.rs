@@ -280,8 +280,10 @@ async fn setup(base: &str) -> Base {
     let set: Value = client
         .post(url("/grasp-sets"))
         .bearer_auth(ADMIN_TOKEN)
-        .json(&json!({"object_id": object, "method": "manual", "name": "base",
-                      "grasps": [{"q": [1, 0, 0, 0], "p": [0, 0, 0.1]}]}))
+        .json(
+            &json!({"object_id": object, "method": "manual", "name": "base",
+                      "grasps": [{"q": [1, 0, 0, 0], "p": [0, 0, 0.1]}]}),
+        )
         .send()
         .await
         .unwrap()
@@ -417,8 +419,7 @@ async fn acknowledged_writes_survive_kill_9_exactly_once() {
             match o {
                 Outcome::Acked(id) => {
                     assert_eq!(
-                        n,
-                        1,
+                        n, 1,
                         "round {round} (seed {seed}): acknowledged {w:?} (id {id}) is stored {n} times: {ids:?}"
                     );
                     assert_eq!(
