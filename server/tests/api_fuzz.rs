@@ -74,8 +74,13 @@ fn operations(spec: &Value) -> Vec<Operation> {
     let mut ops = Vec::new();
     for (path, item) in spec["paths"].as_object().expect("paths") {
         for (method, op) in item.as_object().unwrap() {
-            let Ok(method) = method.to_uppercase().parse::<Method>() else {
-                continue;
+            let method = match method.as_str() {
+                "get" => Method::GET,
+                "post" => Method::POST,
+                "put" => Method::PUT,
+                "patch" => Method::PATCH,
+                "delete" => Method::DELETE,
+                _ => continue,
             };
             let params = op["parameters"]
                 .as_array()
@@ -507,15 +512,6 @@ impl Fuzzed {
         .await;
         v["token"].as_str().unwrap().to_string()
     }
-}
-
-/// A request as sent, for the failure report.
-#[derive(Debug)]
-struct Sent {
-    caller: &'static str,
-    method: Method,
-    url: String,
-    body: String,
 }
 
 enum Body {
@@ -1036,17 +1032,17 @@ async fn random_requests_from_the_openapi_document_never_fail_or_leak() {
                 req.multipart(form)
             }
         };
-        let sent = Sent {
-            caller: caller.name,
-            method: method.clone(),
-            url: path.clone(),
-            body: body_text.chars().take(400).collect(),
-        };
+        // The request as sent, for the failure report.
+        let sent = format!(
+            "{method} {path} as {} with body {:?}",
+            caller.name,
+            body_text.chars().take(400).collect::<String>()
+        );
         count += 1;
         let res = match req.send().await {
             Ok(r) => r,
             Err(e) => {
-                failures.push(format!("no response ({e}) to {sent:?}"));
+                failures.push(format!("no response ({e}) to {sent}"));
                 continue;
             }
         };
@@ -1059,37 +1055,37 @@ async fn random_requests_from_the_openapi_document_never_fail_or_leak() {
             match res.text().await {
                 Ok(t) => t,
                 Err(e) => {
-                    failures.push(format!("{status}, body cut off ({e}) for {sent:?}"));
+                    failures.push(format!("{status}, body cut off ({e}) for {sent}"));
                     continue;
                 }
             }
         };
         if status.is_server_error() && !(status == StatusCode::SERVICE_UNAVAILABLE && retry_after) {
             failures.push(format!(
-                "{status} for {sent:?}: {}",
+                "{status} for {sent}: {}",
                 text.chars().take(300).collect::<String>()
             ));
         }
         if !caller.sees_b {
             if text.contains(MARK) {
                 failures.push(format!(
-                    "project B's data in the {status} answer to {sent:?}: {}",
+                    "project B's data in the {status} answer to {sent}: {}",
                     text.chars().take(300).collect::<String>()
                 ));
             } else if status.is_success() {
                 let v: Value = serde_json::from_str(&text).unwrap_or(Value::Null);
                 if names_project(&v, b_project) {
                     failures.push(format!(
-                        "a record of project B in the {status} answer to {sent:?}: {}",
+                        "a record of project B in the {status} answer to {sent}: {}",
                         text.chars().take(300).collect::<String>()
                     ));
                 } else if path_names_b(&path, &pools) {
                     failures.push(format!(
-                        "{status}: a caller outside project B reached B's record: {sent:?}"
+                        "{status}: a caller outside project B reached B's record: {sent}"
                     ));
                 } else if names_b && method != Method::GET {
                     failures.push(format!(
-                        "{status}: a caller outside project B wrote with B's ids: {sent:?}"
+                        "{status}: a caller outside project B wrote with B's ids: {sent}"
                     ));
                 }
                 if method == Method::POST {
