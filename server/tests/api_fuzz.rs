@@ -573,8 +573,11 @@ fn request(
             .clone();
         let path = op
             .path
-            .replace("{id}", rng.pick(&["1", "abc", "-1"]))
-            .replace("/api/v1", rng.pick(&["/api/v1", "/api/v1/nope", "/api/v2"]));
+            .replace("{id}", *rng.pick(&["1", "abc", "-1"]))
+            .replace(
+                "/api/v1",
+                *rng.pick(&["/api/v1", "/api/v1/nope", "/api/v2"]),
+            );
         return (method, path, Body::Json("{}".into()), false);
     }
     let op = rng.pick(ops).clone();
