@@ -317,6 +317,7 @@ async fn other_project(w: &World) -> Other {
             job_id: None,
             partial: false,
             created_by: Some(owner.id),
+            cone: None,
         },
         &[grasp_sets::NewGrasp::from_pose(&pose)],
     )

@@ -59,19 +59,60 @@ fn golden_run(s: &Sampler) -> serde_json::Value {
     serde_json::Value::Object(runs)
 }
 
+/// Whether two runs hold the same grasps in the same order, equal up to float rounding
+/// (gemm kernels differ in their last bits between builds and processors).
+fn same_run(a: &serde_json::Value, b: &serde_json::Value) -> Result<(), String> {
+    let (a, b) = (a.as_object().unwrap(), b.as_object().unwrap());
+    if a.keys().ne(b.keys()) {
+        return Err("different modes".into());
+    }
+    for (mode, rows) in a {
+        let (ra, rb) = (rows.as_array().unwrap(), b[mode].as_array().unwrap());
+        if ra.len() != rb.len() {
+            return Err(format!("{mode}: {} vs {} grasps", ra.len(), rb.len()));
+        }
+        for (i, (x, y)) in ra.iter().zip(rb).enumerate() {
+            if x["in_cone"] != y["in_cone"] {
+                return Err(format!("{mode} grasp {i}: in_cone differs"));
+            }
+            let nums = |v: &serde_json::Value| -> Vec<f64> {
+                let mut out: Vec<f64> = ["q", "p"]
+                    .iter()
+                    .flat_map(|k| {
+                        v[*k]
+                            .as_array()
+                            .unwrap()
+                            .iter()
+                            .map(|n| n.as_f64().unwrap())
+                    })
+                    .collect();
+                out.push(v["score"].as_f64().unwrap());
+                out
+            };
+            let worst = nums(x)
+                .iter()
+                .zip(nums(y))
+                .map(|(p, q)| (p - q).abs())
+                .fold(0.0, f64::max);
+            if worst > 1e-5 {
+                return Err(format!("{mode} grasp {i}: differs by {worst}"));
+            }
+        }
+    }
+    Ok(())
+}
+
 #[test]
-fn switched_off_it_reproduces_the_paper_sampler_bit_for_bit() {
+fn switched_off_it_reproduces_the_paper_sampler() {
     let mut s = shipped();
     assert!(s.feasibility.enabled, "loaded CAPGrasp weights have it on");
     s.feasibility = FeasibilityConfig::disabled();
     let golden: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(GOLDEN).unwrap()).unwrap();
-    // serde_json writes the shortest representation that reads back to the same f64 /
-    // f32, so equal values are equal bits.
-    assert_eq!(golden_run(&s), golden);
+    same_run(&golden_run(&s), &golden).unwrap();
     // And with it on, the same request returns other grasps.
     s.feasibility = FeasibilityConfig::default();
-    assert_ne!(golden_run(&s), golden);
+    assert!(same_run(&golden_run(&s), &golden).is_err());
 }
 
 /// A grasp approaching along -z whose pads close along y on the point `centre`.

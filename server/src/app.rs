@@ -306,7 +306,8 @@ pub async fn serve(
                     continue;
                 }
             },
-            _ = stopping.wait_for(|s| *s) => break,
+            // The watch guard must not live across the loop's awaits (it is not Send).
+            _ = async { stopping.wait_for(|s| *s).await.is_ok() } => break,
         };
         let app = app.clone();
         let service =
@@ -315,9 +316,8 @@ pub async fn serve(
                     .insert(axum::extract::ConnectInfo(peer));
                 app.clone().oneshot(req)
             });
-        let conn = builder
-            .serve_connection(TokioIo::new(stream), service)
-            .with_upgrades();
+        // No protocol upgrades: the API has no WebSockets (live updates are SSE).
+        let conn = builder.serve_connection(TokioIo::new(stream), service);
         let conn = graceful.watch(conn);
         tokio::spawn(async move {
             if let Err(e) = conn.await {

@@ -18,6 +18,14 @@ pub struct BlobStore {
     tmp: Arc<TempDir>,
 }
 
+/// A blob once it is durable on disk.
+#[derive(Debug, Clone)]
+pub struct StoredBlob {
+    pub sha256: String,
+    pub size: u64,
+    pub path: PathBuf,
+}
+
 /// This process's folder for temporary files, `<root>/tmp/<random>/`, with a lock file
 /// held for as long as the store is open. Another process opening the same store sees
 /// the lock and leaves the folder alone; once the process is gone (even killed) the lock

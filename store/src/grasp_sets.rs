@@ -69,7 +69,9 @@ impl ConeSnapshot {
         let a = cone.axis();
         Self {
             axis: [a.x, a.y, a.z],
-            half_angle_deg: cone.half_angle_deg(),
+            // The cone keeps radians; the degrees a user typed come back exactly once the
+            // conversion's last-bit error (30 -> 29.999999999999996) is rounded away.
+            half_angle_deg: (cone.half_angle_deg() * 1e9).round() / 1e9,
         }
     }
 

@@ -215,7 +215,7 @@ async fn a_filter_baselines_kept_ratio_is_its_own() {
         &f.db,
         ALL,
         &SetRunFilter::default(),
-        &PageRequest::default(),
+        &PageRequest::new(None, Some(50)).unwrap(),
     )
     .await
     .unwrap();
