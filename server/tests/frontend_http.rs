@@ -17,7 +17,7 @@ async fn assets_are_compressed_and_cached_by_their_hash_html_never() {
     let js = "export const workbench = 'three.js and friends';\n".repeat(400);
     std::fs::write(dist.join("assets/index-3f2a9c.js"), &js).unwrap();
 
-    let mut c = Config::new(&tmp.path().join("data"));
+    let mut c = Config::new(tmp.path().join("data"));
     c.bind = "127.0.0.1:0".parse().unwrap();
     c.workers = 0;
     c.admin_password = Some("frontend-test-password".into());

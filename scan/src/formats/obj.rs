@@ -173,7 +173,7 @@ fn read_vertices(
         let mut w = words(line);
         let kind = w.next();
         let is_v = kind == Some(b"v");
-        if !is_v && !(kind == Some(b"vn") && normals_wanted) {
+        if !(is_v || (kind == Some(b"vn") && normals_wanted)) {
             continue;
         }
         let mut k = 0;

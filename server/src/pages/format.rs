@@ -232,7 +232,7 @@ mod human_tests {
         assert_eq!(human(200.0), "200");
         let shown = human_json(
             &serde_json::json!({"elapsed_ms": 1234.5678901234567, "n": 200,
-            "cone": {"axis": [0.7071067811865476, 0.0, -0.7071067811865476], "half_angle_deg": 29.999999999999996}}),
+            "cone": {"axis": [0.6000000000000001, 0.0, -0.7999999999999999], "half_angle_deg": 29.999999999999996}}),
         );
         assert!(
             !shown.contains("29.99") && !shown.contains("1234.56"),
@@ -241,7 +241,7 @@ mod human_tests {
         assert_eq!(
             serde_json::from_str::<serde_json::Value>(&shown).unwrap(),
             serde_json::json!({"elapsed_ms": 1235, "n": 200,
-                "cone": {"axis": [0.7071, 0, -0.7071], "half_angle_deg": 30}})
+                "cone": {"axis": [0.6, 0, -0.8], "half_angle_deg": 30}})
         );
     }
 }
