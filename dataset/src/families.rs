@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::implicit::mesh_implicit;
 use crate::mesh::Mesh;
-use crate::procedural::{self, ShapeKind};
+use crate::procedural::{self, ShapeKind, random_unit};
 
 /// Changes whenever the same `(family, seed)` would give a different object.
 pub const FAMILIES_VERSION: u32 = 1;
@@ -529,13 +529,6 @@ fn tool(rng: &mut ChaCha8Rng) -> Vec<Mesh> {
         }
     };
     vec![handle, head]
-}
-
-fn random_unit(rng: &mut ChaCha8Rng) -> Vector3<f64> {
-    let z: f64 = rng.random_range(-1.0..1.0);
-    let a: f64 = rng.random_range(0.0..TAU);
-    let s = (1.0 - z * z).sqrt();
-    Vector3::new(s * a.cos(), s * a.sin(), z)
 }
 
 #[cfg(test)]

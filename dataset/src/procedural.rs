@@ -424,7 +424,8 @@ fn random_hull(rng: &mut ChaCha8Rng) -> Mesh {
     }
 }
 
-fn random_unit(rng: &mut ChaCha8Rng) -> Vector3<f64> {
+/// A direction drawn uniformly on the unit sphere.
+pub(crate) fn random_unit(rng: &mut ChaCha8Rng) -> Vector3<f64> {
     let z: f64 = rng.random_range(-1.0..1.0);
     let a: f64 = rng.random_range(0.0..TAU);
     let s = (1.0 - z * z).sqrt();
