@@ -17,8 +17,20 @@
 //!   (x in [-opening/2, opening/2], the pads' width in y, the pads' contact range in z),
 //!   counted with the same soft weight, saturate as `1 - exp(-n / closing_points)`.
 //!
+//! - **slanted contacts** (with `contact_weight` > 0): where each pad first touches the
+//!   points between the pads (the extreme point along the closing axis on that side),
+//!   the surface normal is the smallest principal axis of the points within
+//!   `contact_radius`; a pad closing on a surface slanted beyond the friction cone
+//!   slides off, so the factor falls from 1 (normals within `contact_cone_deg` of the
+//!   closing axis on both sides) to `1 - contact_weight` (either side beyond
+//!   `contact_cone_outer_deg`). A side with fewer than `contact_min_points` neighbours
+//!   (a depth view's hidden back), or whose plane is seen edge-on (normal more than 80
+//!   degrees from the axis: a depth view's silhouette looks the same), is no evidence
+//!   and counts as aligned; an edge or corner under the pad (no plane) counts as not
+//!   aligned. This is the antipodal heuristic's test, made from the cloud alone.
+//!
 //! f = exp(-collision_weight * max(0, n_hand - stray_points)) * (1 - exp(-n_between /
-//! closing_points)). It is smooth enough for Metropolis-Hastings (every factor moves
+//! closing_points)) * contact. It is smooth enough for Metropolis-Hastings (every factor moves
 //! continuously with the pose) and cheap: plain f32 loops over the cloud in each
 //! grasp's frame, rayon over grasps. The sampler multiplies it into the target of
 //! refinement and into the ranking score (see [`crate::sampler::Sampler::feasibility`]).
@@ -49,6 +61,16 @@ pub struct FeasibilityConfig {
     pub collision_weight: f64,
     /// Points between the pads at which the closing factor reaches 1 - 1/e.
     pub closing_points: f64,
+    /// Depth of the slanted-contact factor in [0, 1]; 0 leaves it out.
+    pub contact_weight: f64,
+    /// Neighbourhood of a contact whose plane gives its surface normal, metres.
+    pub contact_radius: f64,
+    /// Normals within this angle of the closing axis are fully aligned, degrees.
+    pub contact_cone_deg: f64,
+    /// Normals beyond this angle are not aligned at all, degrees.
+    pub contact_cone_outer_deg: f64,
+    /// Fewer neighbours than this: the side's normal is unknown (no penalty).
+    pub contact_min_points: usize,
 }
 
 impl Default for FeasibilityConfig {
@@ -59,6 +81,11 @@ impl Default for FeasibilityConfig {
             stray_points: 1.5,
             collision_weight: 1.0,
             closing_points: 3.0,
+            contact_weight: 0.0,
+            contact_radius: 0.006,
+            contact_cone_deg: 20.0,
+            contact_cone_outer_deg: 45.0,
+            contact_min_points: 6,
         }
     }
 }
@@ -81,6 +108,20 @@ impl FeasibilityConfig {
                  closing_points > 0, got {self:?}"
             )));
         }
+        let contact_ok = (0.0..=1.0).contains(&self.contact_weight)
+            && self.contact_radius.is_finite()
+            && self.contact_radius > 0.0
+            && self.contact_cone_deg >= 0.0
+            && self.contact_cone_deg < self.contact_cone_outer_deg
+            && self.contact_cone_outer_deg <= 90.0
+            && self.contact_min_points >= 3;
+        if !contact_ok {
+            return Err(ModelError::BadConfig(format!(
+                "feasibility's contact factor needs contact_weight in [0, 1], contact_radius > 0, \
+                 0 <= contact_cone_deg < contact_cone_outer_deg <= 90 and contact_min_points >= 3, \
+                 got {self:?}"
+            )));
+        }
         Ok(())
     }
 }
@@ -92,6 +133,8 @@ pub struct PointCounts {
     pub in_hand: f32,
     /// Points in the region the pads sweep when closing.
     pub between_pads: f32,
+    /// The slanted-contact factor in [1 - contact_weight, 1] (1 when it is off).
+    pub contact: f32,
 }
 
 /// An axis-aligned box in the gripper frame, f32.
@@ -200,7 +243,14 @@ impl CloudFeasibility {
         let m = r.matrix();
         let rt: [[f32; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| m[(j, i)] as f32));
         let t = grasp.position.map(|v| v as f32);
-        let mut counts = PointCounts::default();
+        let mut counts = PointCounts {
+            contact: 1.0,
+            ..PointCounts::default()
+        };
+        let contacts_on = self.config.contact_weight > 0.0;
+        let contact_radius = self.config.contact_radius as f32;
+        // Points near the closing region, gripper frame: the contacts' neighbourhoods.
+        let mut near: Vec<[f32; 3]> = Vec::new();
         for p in cloud {
             let d = [p.x - t.x, p.y - t.y, p.z - t.z];
             let l: [f32; 3] =
@@ -214,9 +264,62 @@ impl CloudFeasibility {
                 .map(|b| b.distance(&l))
                 .fold(f32::INFINITY, f32::min);
             counts.in_hand += self.weight(solid);
-            counts.between_pads += self.weight(self.closing.distance(&l));
+            let closing = self.closing.distance(&l);
+            counts.between_pads += self.weight(closing);
+            if contacts_on && closing <= contact_radius {
+                near.push(l);
+            }
+        }
+        if contacts_on {
+            counts.contact = self.contact_factor(&near);
         }
         counts
+    }
+
+    /// The slanted-contact factor from the points near the closing region (gripper
+    /// frame): each side's first contact, its neighbours' plane, the plane's tilt
+    /// against the closing axis x.
+    fn contact_factor(&self, near: &[[f32; 3]]) -> f32 {
+        let c = &self.config;
+        let inside = |p: &&[f32; 3]| self.closing.distance(p) <= 0.0;
+        let r2 = (c.contact_radius * c.contact_radius) as f32;
+        let (cos_in, cos_out) = (
+            c.contact_cone_deg.to_radians().cos() as f32,
+            c.contact_cone_outer_deg.to_radians().cos() as f32,
+        );
+        let mut worst = 1.0f32;
+        for side in [1.0f32, -1.0] {
+            let Some(contact) = near
+                .iter()
+                .filter(inside)
+                .max_by(|a, b| (side * a[0]).total_cmp(&(side * b[0])))
+            else {
+                continue;
+            };
+            let hood: Vec<&[f32; 3]> = near
+                .iter()
+                .filter(|p| (0..3).map(|i| (p[i] - contact[i]).powi(2)).sum::<f32>() <= r2)
+                .collect();
+            if hood.len() < c.contact_min_points {
+                continue;
+            }
+            let Some((normal, flatness)) = plane_normal(&hood) else {
+                continue;
+            };
+            // A face seen edge-on ends where the scan stopped seeing it (a depth view's
+            // silhouette) as often as at a real rim: no evidence either way.
+            if flatness <= MAX_CONTACT_FLATNESS && normal[0].abs() < EDGE_ON_COS {
+                continue;
+            }
+            // An edge or corner under the pad (no plane) holds no better than a slant.
+            let aligned = if flatness > MAX_CONTACT_FLATNESS {
+                0.0
+            } else {
+                ((normal[0].abs() - cos_out) / (cos_in - cos_out)).clamp(0.0, 1.0)
+            };
+            worst = worst.min(aligned);
+        }
+        1.0 - c.contact_weight as f32 * (1.0 - worst)
     }
 
     /// f from the soft counts.
@@ -225,7 +328,7 @@ impl CloudFeasibility {
         let excess = (f64::from(counts.in_hand) - c.stray_points).max(0.0);
         let collision = (-c.collision_weight * excess).exp();
         let closing = 1.0 - (-f64::from(counts.between_pads) / c.closing_points).exp();
-        (collision * closing) as f32
+        (collision * closing) as f32 * counts.contact
     }
 
     /// f(g | cloud) of each grasp, in order. `cloud` and the grasps share one frame.
@@ -237,6 +340,39 @@ impl CloudFeasibility {
             grasps.iter().map(one).collect()
         }
     }
+}
+
+/// A contact neighbourhood whose smallest principal variance exceeds this share of the
+/// middle one is not a plane (an edge or a corner): 0.3 is a 90-degree edge's ~0.5 and a
+/// 1 cm sphere's cap of 6 mm radius ~0.04, with room for 0.5 mm scan noise.
+const MAX_CONTACT_FLATNESS: f32 = 0.3;
+
+/// cos 80 degrees: a contact plane whose normal is this far from the closing axis is a
+/// face seen edge-on.
+const EDGE_ON_COS: f32 = 0.173_648_18;
+
+/// The unit normal of the plane through `points` (the covariance's smallest principal
+/// axis) and the ratio of the smallest to the middle principal variance (0 for a
+/// perfect plane); `None` when the points are collinear.
+fn plane_normal(points: &[&[f32; 3]]) -> Option<([f32; 3], f32)> {
+    let n = points.len() as f32;
+    let mean: [f32; 3] = std::array::from_fn(|i| points.iter().map(|p| p[i]).sum::<f32>() / n);
+    let mut cov = nalgebra::Matrix3::<f32>::zeros();
+    for p in points {
+        let d = nalgebra::Vector3::new(p[0] - mean[0], p[1] - mean[1], p[2] - mean[2]);
+        cov += d * d.transpose();
+    }
+    let eig = nalgebra::SymmetricEigen::new(cov);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    // A line of points (two tiny eigenvalues) has no plane.
+    if eig.eigenvalues[order[1]] <= 1e-12 {
+        return None;
+    }
+    let flatness = eig.eigenvalues[order[0]].max(0.0) / eig.eigenvalues[order[1]];
+    let v = eig.eigenvectors.column(order[0]);
+    let norm = v.norm();
+    (norm > 0.0).then(|| ([v[0] / norm, v[1] / norm, v[2] / norm], flatness))
 }
 
 #[cfg(test)]
@@ -285,6 +421,7 @@ mod tests {
             f.value(&PointCounts {
                 in_hand,
                 between_pads,
+                contact: 1.0,
             })
         };
         // Stray points are free; many points between the pads saturate at 1.

@@ -189,6 +189,59 @@ fn a_grasp_closing_on_nothing_gets_a_low_value() {
     assert!(f_of(&beside, &cloud) < 0.2);
 }
 
+fn with_contacts() -> CloudFeasibility {
+    CloudFeasibility::franka_panda(&FeasibilityConfig {
+        contact_weight: 1.0,
+        ..FeasibilityConfig::default()
+    })
+    .unwrap()
+}
+
+#[test]
+fn pads_on_flat_faces_across_the_closing_axis_keep_the_contact_factor() {
+    let clear = top_down_closing_along_y(Vector3::new(0.0, 0.0, 0.025));
+    let counts = with_contacts().counts(&clear, &cloud());
+    assert!(counts.contact > 0.99, "{counts:?}");
+    // Off by default: the factor is 1 whatever the contacts.
+    let off = CloudFeasibility::franka_panda(&FeasibilityConfig::default()).unwrap();
+    assert_eq!(off.counts(&clear, &cloud()).contact, 1.0);
+}
+
+#[test]
+fn pads_on_slanted_faces_or_edges_lose_the_contact_factor() {
+    let f = with_contacts();
+    let clear = top_down_closing_along_y(Vector3::new(0.0, 0.0, 0.025));
+    // The box turned about the approach axis: at 30 degrees the pads meet faces 30
+    // degrees off the closing axis (past the 20-degree cone), at 45 degrees its
+    // vertical edges.
+    let turned = |deg: f32| -> Vec<Point3<f32>> {
+        let r = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), deg.to_radians());
+        box_cloud(Vector3::zeros(), 4000, 12)
+            .into_iter()
+            .map(|p| r * p)
+            .collect()
+    };
+    let slanted = f.counts(&clear, &turned(30.0)).contact;
+    let edges = f.counts(&clear, &turned(45.0)).contact;
+    assert!(slanted < 0.75, "{slanted}");
+    assert!(edges < 0.1, "{edges}");
+    // A small turn stays inside the cone.
+    assert!(f.counts(&clear, &turned(8.0)).contact > 0.99);
+}
+
+#[test]
+fn a_side_the_scan_did_not_see_is_no_evidence_against_the_contacts() {
+    // A depth view from +y sees only the +y face of the box (and the top): on the -y
+    // side the pad's first point is the top face's rim, a face seen edge-on, which is
+    // no evidence; the +y face is flat; the factor stays 1.
+    let seen: Vec<Point3<f32>> = cloud()
+        .into_iter()
+        .filter(|p| p.y > -0.0199)
+        .collect();
+    let clear = top_down_closing_along_y(Vector3::new(0.0, 0.0, 0.025));
+    assert!(with_contacts().counts(&clear, &seen).contact > 0.99);
+}
+
 #[test]
 fn scores_are_the_same_in_parallel_and_in_any_frame() {
     let cloud = cloud();
