@@ -1,5 +1,5 @@
 import { describe, expect, it } from 'vitest';
-import { checkCone, filterGrasps, graspAtSurface, poseMatrix, sortGrasps, stepSelection, type GraspView } from '../src/lib/grasps';
+import { checkCone, filterGrasps, graspAtSurface, COMPACT_SEGMENTS, GRIPPER_SEGMENTS, labelMarkSegments, outlineBuffers, resolveStyle, poseMatrix, sortGrasps, stepSelection, type GraspView } from '../src/lib/grasps';
 import { makeCone } from '../src/lib/cone';
 import { quatFromTo, type QuatWxyz } from '../src/lib/vec';
 
@@ -112,5 +112,56 @@ describe('sortGrasps', () => {
     expect(ids(sortGrasps(gs, [0, 1, 2, 3], 'label', true))).toEqual(['c', 'a', 'b', 'd']);
     expect(ids(sortGrasps(gs, [0, 1, 2, 3], 'sim', true))).toEqual(['b', 'a', 'c', 'd']);
     expect(ids(sortGrasps(gs, [0, 1, 2, 3], 'angle', false, (i) => [30, 10, null, 20][i]))).toEqual(['b', 'd', 'a', 'c']);
+  });
+});
+
+describe('outlineBuffers', () => {
+  it('poses every outline into one buffer, two vertices per segment, coloured per grasp', () => {
+    const a: GraspView = { id: 'a', q: [1, 0, 0, 0], p: [1, 2, 3], score: 1 };
+    // Half a turn about z: x -> -x, y -> -y.
+    const b: GraspView = { id: 'b', q: [0, 0, 0, 1], p: [0, 0, 0], score: 1 };
+    const grasps = [a, b];
+    const { positions, colors } = outlineBuffers(grasps, [1, 0], (i) => (i === 0 ? [1, 0, 0] : [0, 0, 1]));
+    const perGrasp = GRIPPER_SEGMENTS.length * 6;
+    expect(positions.length).toBe(2 * perGrasp);
+    // Grasp b first (the order given): the crossbar's end (0.0527, 0, 0.0753) turned.
+    const [p0, p1] = GRIPPER_SEGMENTS[1];
+    expect(positions[6]).toBeCloseTo(-p0[0]);
+    expect(positions[9]).toBeCloseTo(-p1[0]);
+    expect(positions[11]).toBeCloseTo(p1[2]);
+    // Then grasp a, shifted by its position.
+    expect([...positions.slice(perGrasp, perGrasp + 6)].map((v) => +v.toFixed(4))).toEqual([1, 2, 3, 1, 2, 3 + GRIPPER_SEGMENTS[0][1][2]]);
+    expect([...colors.slice(0, 3)]).toEqual([0, 0, 1]);
+    expect([...colors.slice(perGrasp, perGrasp + 3)]).toEqual([1, 0, 0]);
+  });
+  it('adds the label mark only to grasps that have one, in its own colour', () => {
+    const grasps: GraspView[] = [0, 1, 2].map((i) => ({ id: i, q: [1, 0, 0, 0], p: [0, 0, 0], score: 0.5 }));
+    const { positions, colors } = outlineBuffers(grasps, [0, 1, 2], () => [0.5, 0.5, 0.5], (i) => (i === 1 ? [0, 1, 0] : null));
+    const LABEL_MARK_SEGMENTS = labelMarkSegments('full');
+    const segs = 3 * GRIPPER_SEGMENTS.length + LABEL_MARK_SEGMENTS.length;
+    expect(positions.length).toBe(segs * 6);
+    // Grasp 1's mark follows its outline.
+    const markAt = (GRIPPER_SEGMENTS.length * 2) * 6;
+    expect([...colors.slice(markAt, markAt + 3)]).toEqual([0, 1, 0]);
+    expect(positions[markAt + 1]).toBeCloseTo(LABEL_MARK_SEGMENTS[0][0][1]);
+    expect([...colors.slice(markAt + LABEL_MARK_SEGMENTS.length * 6, markAt + LABEL_MARK_SEGMENTS.length * 6 + 3)]).toEqual([0.5, 0.5, 0.5]);
+  });
+  it('draws the compact glyph at the fingertips, a third of the outline long', () => {
+    const grasps: GraspView[] = [{ id: 0, q: [1, 0, 0, 0], p: [0, 0, 0], score: 1 }];
+    const { positions } = outlineBuffers(grasps, [0], () => [1, 1, 1], () => null, 'compact');
+    expect(positions.length).toBe(COMPACT_SEGMENTS.length * 6);
+    const length = (segs: typeof GRIPPER_SEGMENTS) => segs.reduce((s, [a, b]) => s + Math.hypot(b[0] - a[0], b[1] - a[1], b[2] - a[2]), 0);
+    expect(length(COMPACT_SEGMENTS) / length(GRIPPER_SEGMENTS)).toBeLessThan(0.4);
+    // It ends where the full outline's fingertips end.
+    expect(Math.max(...COMPACT_SEGMENTS.flat().map((p) => p[2]))).toBeCloseTo(Math.max(...GRIPPER_SEGMENTS.flat().map((p) => p[2])));
+  });
+  it('auto is the full outline for a few grasps and compact for many', () => {
+    expect(resolveStyle('auto', 40)).toBe('full');
+    expect(resolveStyle('auto', 1000)).toBe('compact');
+    expect(resolveStyle('full', 1000)).toBe('full');
+    expect(resolveStyle('compact', 1)).toBe('compact');
+  });
+  it('is empty for no grasps', () => {
+    expect(outlineBuffers([], [], () => [1, 1, 1]).positions.length).toBe(0);
   });
 });

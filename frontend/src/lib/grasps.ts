@@ -83,6 +83,90 @@ export const GRIPPER_SEGMENTS: [Vec3, Vec3][] = [
   [[-0.0527, 0, 0.0753], [-0.0527, 0, 0.1053]],
 ];
 
+/**
+ * The compact gripper glyph: a small fork at the fingertips (3 cm across, 1.5 cm deep)
+ * on a 2.5 cm stub along the approach. It marks where a grasp closes, from where and
+ * across which direction, at a third of the outline's length, so hundreds of grasps
+ * neither bury the object nor cost a software renderer its frame rate.
+ */
+export const COMPACT_SEGMENTS: [Vec3, Vec3][] = [
+  [[0, 0, 0.0653], [0, 0, 0.0903]],
+  [[-0.015, 0, 0.0903], [0.015, 0, 0.0903]],
+  [[0.015, 0, 0.0903], [0.015, 0, 0.1053]],
+  [[-0.015, 0, 0.0903], [-0.015, 0, 0.1053]],
+];
+
+export type GripperStyle = 'full' | 'compact';
+
+/** Above this many shown grasps the `auto` style draws the compact glyph. */
+export const AUTO_COMPACT_ABOVE = 150;
+
+/** The style `auto` picks for `shown` grasps; an explicit style is kept. */
+export function resolveStyle(style: GripperStyle | 'auto', shown: number): GripperStyle {
+  if (style !== 'auto') return style;
+  return shown > AUTO_COMPACT_ABOVE ? 'compact' : 'full';
+}
+
+/** The segments a style draws (and picks by). */
+export function gripperSegments(style: GripperStyle): [Vec3, Vec3][] {
+  return style === 'compact' ? COMPACT_SEGMENTS : GRIPPER_SEGMENTS;
+}
+
+/**
+ * The mark on a labelled grasp: an X across the stem (in the plane of the approach and
+ * the normal of the closing direction), in the label's colour, drawn with the outline.
+ */
+export function labelMarkSegments(style: GripperStyle): [Vec3, Vec3][] {
+  const [z0, z1, w] = style === 'compact' ? [0.066, 0.084, 0.009] : [0.028, 0.052, 0.012];
+  return [
+    [[0, -w, z0], [0, w, z1]],
+    [[0, w, z0], [0, -w, z1]],
+  ];
+}
+
+export interface OutlineBuffers {
+  /** xyz per vertex, two vertices per segment, in the scene's frame. */
+  positions: Float32Array;
+  /** rgb per vertex. */
+  colors: Float32Array;
+}
+
+/**
+ * Every outline of `indices` as ONE list of line segments: the style's segments posed
+ * by each grasp in `colorOf`'s colour, plus the label mark in `markOf`'s colour where
+ * it gives one. One buffer is one draw call, whatever the count.
+ */
+export function outlineBuffers(
+  grasps: readonly GraspView[], indices: readonly number[],
+  colorOf: (i: number) => readonly [number, number, number],
+  markOf: (i: number) => readonly [number, number, number] | null = () => null,
+  style: GripperStyle = 'full',
+): OutlineBuffers {
+  const segments = gripperSegments(style), mark = labelMarkSegments(style);
+  const marks = indices.map(markOf);
+  const nSeg = indices.length * segments.length + marks.filter((m) => m !== null).length * mark.length;
+  const positions = new Float32Array(nSeg * 6), colors = new Float32Array(nSeg * 6);
+  const m = new Float32Array(16);
+  let o = 0;
+  const put = (segs: [Vec3, Vec3][], rgb: readonly [number, number, number]) => {
+    for (const seg of segs) for (const [x, y, z] of seg) {
+      positions[o] = m[0] * x + m[4] * y + m[8] * z + m[12];
+      positions[o + 1] = m[1] * x + m[5] * y + m[9] * z + m[13];
+      positions[o + 2] = m[2] * x + m[6] * y + m[10] * z + m[14];
+      colors[o] = rgb[0]; colors[o + 1] = rgb[1]; colors[o + 2] = rgb[2];
+      o += 3;
+    }
+  };
+  indices.forEach((gi, k) => {
+    const g = grasps[gi];
+    poseMatrix(g.q, g.p, m);
+    put(segments, colorOf(gi));
+    const c = marks[k];
+    if (c) put(mark, c);
+  });
+  return { positions, colors };
+}
+
 /** Where the fingertips close: 0.105 m along the approach axis from the hand origin. */
 export const GRASP_CENTER_OFFSET = 0.105;
 

@@ -14,7 +14,7 @@ import {
   axisFromSurfacePoint, clampHalfAngle, DEFAULT_HALF_ANGLE_DEG, describeCone, makeCone, parseHalfAngle,
   TOP_DOWN_AXIS, type NamedCone,
 } from '../lib/cone';
-import { checkCone, filterGrasps, graspAtSurface, poseOf, scoreOn, simOf, stepSelection, type GraspView, type Label, type ScoreScale } from '../lib/grasps';
+import { AUTO_COMPACT_ABOVE, checkCone, filterGrasps, graspAtSurface, poseOf, resolveStyle, scoreOn, simOf, stepSelection, type GraspView, type GripperStyle, type Label, type ScoreScale } from '../lib/grasps';
 import { human, rankScores, samplingSummary, setCone } from '../lib/sets';
 import { actionFor, SHORTCUTS } from '../lib/keys';
 import { UndoStack } from '../lib/undo';
@@ -97,6 +97,8 @@ export class Workbench {
     topK: h('input', { type: 'number', min: 0, max: 10000, step: 1, value: 0, testid: 'top-k', title: '0 = all' }),
     graspCount: h('div', { class: 'small muted', testid: 'grasp-count' }),
     evalBtn: h('button', { testid: 'evaluate-run', title: 'Simulate every grasp of this set' }, 'Simulate set'),
+    gripperStyle: h('select', { testid: 'gripper-style', title: 'The full Panda outline, or a small fork at the fingertips that keeps hundreds of grasps readable (and fast)' },
+      h('option', { value: 'auto' }, `auto (compact above ${AUTO_COMPACT_ABOVE})`), h('option', { value: 'full' }, 'full outline'), h('option', { value: 'compact' }, 'compact')),
     graspColor: h('select', { id: 'grasp-color', testid: 'grasp-color' }, h('option', { value: 'score' }, 'score'), h('option', { value: 'sim' }, 'simulation'), h('option', { value: 'label' }, 'label')),
     scoreScale: h('select', { testid: 'score-scale', title: 'Methods score on their own scales; the rank in the set compares across methods' },
       h('option', { value: 'rank' }, 'rank in set (0 worst, 1 best)'), h('option', { value: 'raw' }, "method's raw score")),
@@ -213,6 +215,7 @@ export class Workbench {
     e.threshold.addEventListener('input', () => { this.minScore = Number(e.threshold.value); this.applyFilter(); });
     e.topK.addEventListener('change', () => { this.topK = Math.max(0, Math.floor(Number(e.topK.value) || 0)); this.applyFilter(); });
     e.graspColor.addEventListener('change', () => this.applyFilter());
+    e.gripperStyle.addEventListener('change', () => this.applyFilter());
     e.scoreScale.addEventListener('change', () => this.applyFilter());
     e.undoBtn.addEventListener('click', () => void this.doUndo());
     e.redoBtn.addEventListener('click', () => void this.doRedo());
@@ -272,6 +275,7 @@ export class Workbench {
         field('Score scale', e.scoreScale),
         field('Min score', e.threshold, e.thresholdLabel),
         field('Colour by', e.graspColor),
+        field('Grippers', e.gripperStyle),
         h('div', { class: 'legend', title: 'score 0 (red) to 1 (green) on the chosen scale; grey: outside the cone' }),
         field('Top-k', e.topK, h('span', { class: 'small muted' }, '0 = all')),
         h('div', { class: 'row' }, e.evalBtn)),
@@ -1019,7 +1023,10 @@ export class Workbench {
     const bySim = this.el.graspColor.value === 'sim';
     const byLabel = this.el.graspColor.value === 'label';
     const colorOf = (i: number) => (bySim ? simColor(this.grasps[i].simSuccess) : byLabel ? labelColor(this.grasps[i].label) : scoreColor(scoreOn(this.grasps[i], scale) ?? 0.5));
-    this.viewer.setGrasps(this.grasps.length ? { grasps: this.grasps, visible: this.visible, inCone, colorOf, selected: this.selected } : null);
+    // Labelled grasps carry a mark in their label's colour whatever the colour mode.
+    const markOf = (i: number) => { const l = this.grasps[i].label; return l ? labelColor(l) : null; };
+    const style = resolveStyle(this.el.gripperStyle.value as GripperStyle | 'auto', this.visible.length);
+    this.viewer.setGrasps(this.grasps.length ? { grasps: this.grasps, visible: this.visible, inCone, colorOf, markOf, style, selected: this.selected } : null);
     const nSim = this.grasps.filter((g) => g.simSuccess !== null && g.simSuccess !== undefined).length;
     const nHeld = this.grasps.filter((g) => g.simSuccess === true).length;
     this.el.simSummary.textContent = nSim ? `simulated ${nSim}: ${nHeld} held (${Math.round((100 * nHeld) / nSim)}%)` : '';
@@ -1089,7 +1096,8 @@ export class Workbench {
     const g = this.grasps[this.selected];
     const comment = this.commentBox?.value.trim() ?? '';
     const before = { label: g.label ?? null, comment: g.comment ?? null, id: this.annotationIds.get(g.id) };
-    const setLocal = (l: Label | null, c: string | null) => { g.label = l; g.comment = c; if (this.grasps[this.selected ?? -1] === g) this.renderInspector(); };
+    // The list, the colours and the 3-D label marks follow the new label.
+    const setLocal = (l: Label | null, c: string | null) => { g.label = l; g.comment = c; this.applyFilter(); if (this.grasps[this.selected ?? -1] === g) this.renderInspector(); };
     const cmd = {
       label: `label ${label}`,
       apply: async () => {

@@ -1,5 +1,6 @@
-// Gripper geometry for the grasp layers: the wireframe as thin boxes, merged into one
-// geometry so thousands of grasps are one instanced draw.
+// Gripper geometry: the wireframe as thin boxes merged into one geometry (the selected
+// and hovered grasps, drawn solid on top of the outlines), and as 1-px lines (the
+// hand-placed gripper).
 
 import * as THREE from 'three';
 import { mergeGeometries } from 'three/examples/jsm/utils/BufferGeometryUtils.js';
@@ -28,4 +29,9 @@ export function gripperLines(color: THREE.ColorRepresentation, linewidth = 1): T
   const g = new THREE.BufferGeometry();
   g.setAttribute('position', new THREE.Float32BufferAttribute(pos, 3));
   return new THREE.LineSegments(g, new THREE.LineBasicMaterial({ color, linewidth, depthTest: false, transparent: true }));
+}
+
+/** One gripper as solid bars drawn over everything (a highlight). */
+export function gripperBars(color: THREE.ColorRepresentation, thickness = 0.0015): THREE.Mesh {
+  return new THREE.Mesh(gripperBarsGeometry(thickness), new THREE.MeshBasicMaterial({ color, depthTest: false, transparent: true }));
 }

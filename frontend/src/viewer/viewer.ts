@@ -1,17 +1,19 @@
 // The 3-D view: one renderer, a z-up scene in the scan's frame, orbit controls with zoom
 // to cursor, grid and axes, the cloud as ONE Points draw, an optional shaded mesh, cone
-// solids with a rotate gizmo, and grasps as instanced gripper wireframes.
+// solids with a rotate gizmo, and grasps as compact gripper outlines: every in-cone
+// grasp in ONE line-segment draw, every out-of-cone one in a second, the selected and
+// hovered grasps as solid bars on top.
 
 import * as THREE from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 import { TransformControls } from 'three/examples/jsm/controls/TransformControls.js';
 import { coneLatheProfile, type ConeSpec } from '../lib/cone';
 import { diagonal, type Bounds } from '../lib/cloud';
-import { GRIPPER_SEGMENTS, poseMatrix, type GraspView } from '../lib/grasps';
+import { gripperSegments, outlineBuffers, poseMatrix, type GraspView, type GripperStyle } from '../lib/grasps';
 import type { Rgb } from '../lib/colormap';
 import type { Vec3, QuatWxyz } from '../lib/vec';
 import type { LoadedCloud } from '../workers/protocol';
-import { gripperBarsGeometry, gripperLines } from './gripper';
+import { gripperBars, gripperBarsGeometry, gripperLines } from './gripper';
 
 THREE.Object3D.DEFAULT_UP.set(0, 0, 1);
 
@@ -24,10 +26,35 @@ export interface GraspDrawState {
   inCone: (i: number) => boolean;
   /** Colour of grasp i (score or simulated outcome). */
   colorOf: (i: number) => Rgb;
+  /** Colour of the mark on grasp i (its label's), or null for no mark. */
+  markOf?: (i: number) => Rgb | null;
+  /** The full Panda outline or the compact glyph (default full). */
+  style?: GripperStyle;
   selected: number | null;
 }
 
-const OUT_OF_CONE = new THREE.Color(0x8a8f99);
+// Grey in the renderer's working (linear) space, as vertex colours are.
+const OUT_OF_CONE_COLOR = new THREE.Color(0x8a8f99);
+const OUT_OF_CONE: Rgb = [OUT_OF_CONE_COLOR.r, OUT_OF_CONE_COLOR.g, OUT_OF_CONE_COLOR.b];
+
+/**
+ * Whether WebGL here is a software rasteriser (SwiftShader, llvmpipe): there 4x MSAA
+ * costs more than the whole scene (every sample is shaded, stored and resolved on the
+ * CPU), so the view is drawn without it; GPUs keep their antialiasing.
+ */
+export function isSoftwareRenderer(): boolean {
+  try {
+    const c = document.createElement('canvas');
+    const gl = (c.getContext('webgl2') ?? c.getContext('webgl')) as WebGLRenderingContext | null;
+    if (!gl) return false;
+    const info = gl.getExtension('WEBGL_debug_renderer_info');
+    const name = String(gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
+    gl.getExtension('WEBGL_lose_context')?.loseContext();
+    return /swiftshader|llvmpipe|softpipe|software/i.test(name);
+  } catch {
+    return false;
+  }
+}
 
 export class Viewer {
   readonly renderer: THREE.WebGLRenderer;
@@ -43,10 +70,11 @@ export class Viewer {
   private colorMode: ColorMode = 'height';
   private readonly cones = new Map<string, THREE.Object3D>();
   private activeConeKey: string | null = null;
-  private graspsIn: THREE.InstancedMesh | null = null;
-  private graspsOut: THREE.InstancedMesh | null = null;
-  private readonly selection: THREE.LineSegments;
-  private readonly hover: THREE.LineSegments;
+  private graspsIn: THREE.LineSegments | null = null;
+  private graspsOut: THREE.LineSegments | null = null;
+  private readonly selection: THREE.Mesh;
+  private readonly hover: THREE.Mesh;
+  private barThickness = 0;
   private readonly handGripper: THREE.Group;
   private drawState: GraspDrawState | null = null;
   private frameRequested = false;
@@ -57,7 +85,9 @@ export class Viewer {
   private dragStartAxis: Vec3 | null = null;
 
   constructor(private readonly host: HTMLElement) {
-    this.renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+    const software = isSoftwareRenderer();
+    this.renderer = new THREE.WebGLRenderer({ antialias: !software, preserveDrawingBuffer: true });
+    host.dataset.antialias = String(!software);
     this.renderer.setPixelRatio(Math.min(window.devicePixelRatio, 2));
     this.renderer.setClearColor(0x1b1e24);
     host.appendChild(this.renderer.domElement);
@@ -104,11 +134,12 @@ export class Viewer {
     this.gizmo.addEventListener('change', () => this.requestRender());
     this.scene.add(this.gizmo.getHelper());
 
-    this.selection = gripperLines(0xffffff);
+    this.selection = gripperBars(0xffffff);
     this.selection.renderOrder = 10;
     this.selection.visible = false;
+    this.selection.matrixAutoUpdate = false;
     this.scene.add(this.selection);
-    this.hover = gripperLines(0x64b5f6);
+    this.hover = gripperBars(0x64b5f6);
     this.hover.renderOrder = 9;
     this.hover.visible = false;
     this.hover.matrixAutoUpdate = false;
@@ -320,10 +351,11 @@ export class Viewer {
       return [((v.x + 1) / 2) * r.width, ((1 - v.y) / 2) * r.height, v.z] as const;
     };
     let best: number | null = null, bestD = px;
+    const segments = gripperSegments(s.style ?? 'full');
     for (const i of s.visible) {
       const g = s.grasps[i];
       m.fromArray(poseMatrix(g.q, g.p) as number[]);
-      for (const [p0, p1] of GRIPPER_SEGMENTS) {
+      for (const [p0, p1] of segments) {
         const s0 = toScreen(a.set(...p0).applyMatrix4(m));
         const s1 = toScreen(b.set(...p1).applyMatrix4(m));
         if (s0[2] > 1 || s1[2] > 1) continue;
@@ -398,37 +430,43 @@ export class Viewer {
 
   setGrasps(state: GraspDrawState | null): void {
     this.drawState = state;
-    for (const m of [this.graspsIn, this.graspsOut]) if (m) { this.scene.remove(m); m.dispose(); }
+    for (const m of [this.graspsIn, this.graspsOut]) {
+      if (!m) continue;
+      this.scene.remove(m);
+      m.geometry.dispose();
+      (m.material as THREE.Material).dispose();
+    }
     this.graspsIn = this.graspsOut = null;
     this.selection.visible = false;
     this.hover.visible = false;
     if (!state || state.visible.length === 0) { this.requestRender(); return; }
+    // The highlight bars scale with the object, between 0.8 and 2 mm thick.
+    const thickness = Math.max(0.0008, Math.min(0.002, this.size / 120));
+    if (thickness !== this.barThickness) {
+      this.barThickness = thickness;
+      for (const m of [this.selection, this.hover]) { m.geometry.dispose(); m.geometry = gripperBarsGeometry(thickness); }
+    }
     const ins = state.visible.filter((i) => state.inCone(i));
     const outs = state.visible.filter((i) => !state.inCone(i));
-    const geo = gripperBarsGeometry(Math.max(0.0008, Math.min(0.002, this.size / 120)));
-    const make = (idx: number[], material: THREE.Material) => {
-      const mesh = new THREE.InstancedMesh(geo, material, Math.max(1, idx.length));
-      mesh.count = idx.length;
-      const m = new THREE.Matrix4();
-      const c = new THREE.Color();
-      idx.forEach((gi, k) => {
-        const g = state.grasps[gi];
-        m.fromArray(poseMatrix(g.q, g.p) as number[]);
-        mesh.setMatrixAt(k, m);
-        const rgb = state.colorOf(gi);
-        if (material.transparent) c.copy(OUT_OF_CONE).lerp(new THREE.Color(...rgb), 0.25);
-        else c.setRGB(...rgb);
-        mesh.setColorAt(k, c);
-      });
-      mesh.instanceMatrix.needsUpdate = true;
-      if (mesh.instanceColor) mesh.instanceColor.needsUpdate = true;
-      mesh.frustumCulled = false;
-      this.scene.add(mesh);
-      return mesh;
+    const markOf = state.markOf ?? (() => null);
+    const make = (idx: number[], colorOf: (i: number) => Rgb, material: THREE.LineBasicMaterial) => {
+      const { positions, colors } = outlineBuffers(state.grasps, idx, colorOf, markOf, state.style ?? 'full');
+      const geo = new THREE.BufferGeometry();
+      geo.setAttribute('position', new THREE.BufferAttribute(positions, 3));
+      geo.setAttribute('color', new THREE.BufferAttribute(colors, 3));
+      geo.computeBoundingSphere();
+      const lines = new THREE.LineSegments(geo, material);
+      this.scene.add(lines);
+      return lines;
     };
-    if (ins.length) this.graspsIn = make(ins, new THREE.MeshBasicMaterial());
+    if (ins.length) this.graspsIn = make(ins, state.colorOf, new THREE.LineBasicMaterial({ vertexColors: true }));
     // Out-of-cone grasps: translucent and greyed, so in-cone ones stand out.
-    if (outs.length) this.graspsOut = make(outs, new THREE.MeshBasicMaterial({ transparent: true, opacity: 0.3, depthWrite: false }));
+    const greyed = (i: number): Rgb => {
+      const c = state.colorOf(i);
+      return [OUT_OF_CONE[0] + (c[0] - OUT_OF_CONE[0]) * 0.25, OUT_OF_CONE[1] + (c[1] - OUT_OF_CONE[1]) * 0.25, OUT_OF_CONE[2] + (c[2] - OUT_OF_CONE[2]) * 0.25];
+    };
+    if (outs.length) this.graspsOut = make(outs, greyed, new THREE.LineBasicMaterial({ vertexColors: true, transparent: true, opacity: 0.45, depthWrite: false }));
+    this.host.dataset.gripperStyle = state.style ?? 'full';
     this.showSelection(state.selected);
   }
 
@@ -441,14 +479,13 @@ export class Viewer {
     this.requestRender();
   }
 
-  /** Draw calls of the last rendered frame (grippers are instanced: one or two). */
+  /** Draw calls of the last rendered frame (the grippers take one or two). */
   get drawCalls(): number { return this.renderer.info.render.calls; }
 
   showSelection(i: number | null): void {
     const s = this.drawState;
     if (!s || i === null || !s.grasps[i]) { this.selection.visible = false; this.requestRender(); return; }
     const g = s.grasps[i];
-    this.selection.matrixAutoUpdate = false;
     this.selection.matrix.fromArray(poseMatrix(g.q, g.p) as number[]);
     this.selection.visible = true;
     this.requestRender();
