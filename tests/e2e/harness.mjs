@@ -171,3 +171,36 @@ export function shot(name) {
   fs.mkdirSync(SCREENSHOTS, { recursive: true });
   return path.join(SCREENSHOTS, `${name}.png`);
 }
+
+/**
+ * The screenshot mode for the documentation: with CAPGRASP_E2E_DOC_IMAGES=docs/img the
+ * page (or `clip` of it) is saved as `<name>.png` there, scaled down to `width` pixels
+ * in the browser itself (a blank page's canvas, so no image tool is needed). Without
+ * the variable nothing is written.
+ */
+export async function docImage(page, name, { clip, width = 800 } = {}) {
+  const dir = process.env.CAPGRASP_E2E_DOC_IMAGES;
+  if (!dir) return null;
+  const png = await page.screenshot(clip ? { clip } : {});
+  const blank = await page.context().newPage();
+  try {
+    const b64 = await blank.evaluate(async ([src, w]) => {
+      const img = new Image();
+      img.src = `data:image/png;base64,${src}`;
+      await img.decode();
+      const c = document.createElement('canvas');
+      c.width = Math.min(w, img.width);
+      c.height = Math.round((img.height * c.width) / img.width);
+      const ctx = c.getContext('2d');
+      ctx.imageSmoothingQuality = 'high';
+      ctx.drawImage(img, 0, 0, c.width, c.height);
+      return c.toDataURL('image/png').split(',')[1];
+    }, [png.toString('base64'), width]);
+    const out = path.resolve(REPO, dir, `${name}.png`);
+    fs.mkdirSync(path.dirname(out), { recursive: true });
+    fs.writeFileSync(out, Buffer.from(b64, 'base64'));
+    return out;
+  } finally {
+    await blank.close();
+  }
+}

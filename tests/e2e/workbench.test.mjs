@@ -8,7 +8,7 @@ import os from 'node:os';
 import path from 'node:path';
 import { after, before, test } from 'node:test';
 import {
-  ADMIN_PASSWORD, ADMIN_USER, REPO, TEST_DATA, canvasPixels, changedPixels, launchBrowser, nonBackgroundPixels,
+  ADMIN_PASSWORD, ADMIN_USER, TEST_DATA, canvasPixels, changedPixels, docImage, launchBrowser, nonBackgroundPixels,
   objToPly, settle, shot, startServer,
 } from './harness.mjs';
 
@@ -247,7 +247,6 @@ test('stored grasps are drawn, filtered, picked by click, annotated with undo/re
   await page.waitForFunction(() => document.querySelector('[data-testid=viewport]').dataset.mesh === '1');
   await settle(page, 400);
   await page.screenshot({ path: shot('05-grasps') });
-  if (process.env.CAPGRASP_E2E_DOC_IMAGE) fs.copyFileSync(shot('05-grasps'), path.resolve(REPO, process.env.CAPGRASP_E2E_DOC_IMAGE));
 
   // Score threshold 0.51 on the method's raw scale keeps those scored at least that.
   await page.selectOption(byTestId('score-scale'), 'raw');
@@ -387,6 +386,7 @@ test('simulated outcomes colour the grasps and show in the inspector', async () 
   const next = await page.textContent(byTestId('grasp-sim'));
   assert.notEqual(sel, next, 'consecutive grasps with different outcomes read the same');
   await page.screenshot({ path: shot('11-sim-outcomes') });
+  await docImage(page, 'workbench');
   await page.selectOption(byTestId('grasp-color'), 'score');
 });
 

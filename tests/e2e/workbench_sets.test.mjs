@@ -10,13 +10,16 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import { after, before, test } from 'node:test';
-import { ADMIN_PASSWORD, ADMIN_USER, canvasPixels, launchBrowser, settle, shot, startServer } from './harness.mjs';
+import { ADMIN_PASSWORD, ADMIN_USER, canvasPixels, docImage, launchBrowser, settle, shot, startServer } from './harness.mjs';
 
 const JOB_TIMEOUT_MS = Number(process.env.CAPGRASP_E2E_JOB_TIMEOUT_MS ?? 180_000);
-/** The frame rate the 1,000-grasp orbit must reach in Chromium's software renderer. */
-// The frame rate is a measurement, reported (and written to artifacts/), not a bar the
-// suite holds on a shared machine: CAPGRASP_E2E_MIN_FPS makes it one for a quiet run.
-const MIN_FPS = process.env.CAPGRASP_E2E_MIN_FPS ? Number(process.env.CAPGRASP_E2E_MIN_FPS) : null;
+/**
+ * The frame rate the 1,000-grasp orbit must reach in Chromium's software renderer. It
+ * is always measured, reported and written to artifacts/perf/orbit-fps.json; a bar only
+ * with CAPGRASP_E2E_MIN_FPS (e.g. 30 on a quiet machine), since on a shared one the load
+ * of others decides the figure (0 fps is also what a starved renderer draws).
+ */
+const MIN_FPS = process.env.CAPGRASP_E2E_MIN_FPS ? Number(process.env.CAPGRASP_E2E_MIN_FPS) : 0;
 
 let server, browser, page, tmp;
 const state = {};
@@ -265,6 +268,7 @@ test('the grasp list selects the same grasp as a click in 3-D, and the other way
   assert.equal((await selectedRow.locator('td').first().textContent()).trim(), number);
   assert.equal(number, '29', 'the best-scored grasp is number 29');
   await page.screenshot({ path: shot('21-grasp-list') });
+  await docImage(page, 'grasp-list');
 
   // Filters by label and by simulated outcome narrow the list and the view together.
   await page.keyboard.press('g');
@@ -366,19 +370,38 @@ test('1,000 grasps are drawn in one or two draw calls; the frame rate of an orbi
     await page.click(byTestId('view-spin'));
     return rate;
   };
+  const showing = (n) => page.waitForFunction((k) => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === k, n);
+  // The default style: above AUTO_COMPACT_ABOVE grasps, the compact glyph.
+  const style = await page.getAttribute(byTestId('viewport'), 'data-gripper-style');
+  assert.equal(style, 'compact');
   const withGrasps = await fps();
   await page.screenshot({ path: shot('23-thousand-grasps') });
+  // The full Panda outline of every grasp, for the record.
+  await page.selectOption(byTestId('gripper-style'), 'full');
+  await page.waitForFunction(() => document.querySelector('[data-testid=viewport]').dataset.gripperStyle === 'full');
+  await settle(page, 300);
+  const callsFull = Number(await page.getAttribute(byTestId('viewport'), 'data-draw-calls'));
+  assert.ok(callsFull - callsWithout <= 2, `the full outlines took ${callsFull - callsWithout} draw calls`);
+  const withFull = await fps();
+  await page.screenshot({ path: shot('23-thousand-grasps-full') });
+  await page.selectOption(byTestId('gripper-style'), 'auto');
   await page.selectOption(byTestId('list-sim-filter'), 'held');
-  await page.waitForFunction(() => Number(document.querySelector('[data-testid=viewport]').dataset.grasps) === 0);
+  await showing(0);
   const without = await fps();
   await page.selectOption(byTestId('list-sim-filter'), '');
-  console.log(`# orbit frame rate at 1400x900 in Chromium's software renderer: ${withGrasps.toFixed(1)} fps with 1,000 grasps, ${without.toFixed(1)} fps without`);
+  await showing(1000);
+  const antialias = await page.getAttribute(byTestId('viewport'), 'data-antialias');
+  console.log(`# orbit frame rate at 1400x900 in Chromium's software renderer (antialias ${antialias}): ${withGrasps.toFixed(1)} fps with 1,000 compact grasps, ${withFull.toFixed(1)} with their full outlines, ${without.toFixed(1)} without`);
   const perf = path.join(path.dirname(shot('x')), '..', 'perf');
   fs.mkdirSync(perf, { recursive: true });
-  fs.writeFileSync(path.join(perf, 'orbit-fps.json'), JSON.stringify({ grasps: 1000, fps_with: withGrasps, fps_without: without, draw_calls_with: callsWith, draw_calls_without: callsWithout }, null, 2));
-  assert.ok(withGrasps > 0 && without > 0, 'the orbit draws frames');
-  if (MIN_FPS !== null) {
-    assert.ok(withGrasps >= MIN_FPS, `${withGrasps.toFixed(1)} fps with 1,000 grasps (${without.toFixed(1)} without); want at least ${MIN_FPS}`);
+  fs.writeFileSync(path.join(perf, 'orbit-fps.json'), JSON.stringify({
+    grasps: 1000, style, fps_with: withGrasps, fps_with_full_outline: withFull, fps_without: without,
+    draw_calls_with: callsWith, draw_calls_full_outline: callsFull, draw_calls_without: callsWithout, antialias: antialias === 'true',
+    min_fps: MIN_FPS,
+  }, null, 2));
+  assert.ok(withGrasps > 0 && without > 0 && withFull > 0, 'the orbit draws frames');
+  if (MIN_FPS > 0) {
+    assert.ok(withGrasps >= MIN_FPS, `${withGrasps.toFixed(1)} fps with 1,000 grasps (${without.toFixed(1)} without); want at least ${MIN_FPS} (CAPGRASP_E2E_MIN_FPS)`);
   }
 });
 
