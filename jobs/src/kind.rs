@@ -126,13 +126,6 @@ pub trait JobKind: Send + Sync + 'static {
         Vec::new()
     }
 
-    /// What a form for this kind can offer a job in `project` (for `benchmark`: the
-    /// datasets and methods it can name, and the defaults), as JSON; `Null` when the
-    /// kind has nothing to offer. The payload is still checked by [`JobKind::validate`].
-    fn choices(&self, _project: Option<&str>) -> Value {
-        Value::Null
-    }
-
     /// The work, on a blocking thread. Report progress and check cancellation through
     /// `ctx` at least once per second. A cancelled run may return `Ok` with what it has;
     /// it is then committed as a partial result.
@@ -155,7 +148,6 @@ pub(crate) type ErasedOutput = Box<dyn Any + Send>;
 pub(crate) trait ErasedKind: Send + Sync {
     fn concurrency_limit(&self) -> Option<u32>;
     fn heavy(&self) -> bool;
-    fn choices(&self, project: Option<&str>) -> Value;
     /// Parse and validate; the rows the payload names.
     fn check(&self, payload: &Value, project: Option<&str>) -> Result<Vec<Reference>, String>;
     fn run(&self, payload: Value, ctx: &JobContext) -> Result<ErasedOutput, JobFailure>;
@@ -181,10 +173,6 @@ impl<K: JobKind> ErasedKind for Erased<K> {
 
     fn heavy(&self) -> bool {
         self.0.heavy()
-    }
-
-    fn choices(&self, project: Option<&str>) -> Value {
-        self.0.choices(project)
     }
 
     fn check(&self, payload: &Value, project: Option<&str>) -> Result<Vec<Reference>, String> {
@@ -262,12 +250,6 @@ impl Registry {
     /// Whether `name` is a [`JobKind::heavy`] kind (false for an unknown name).
     pub fn is_heavy(&self, name: &str) -> bool {
         self.kinds.get(name).is_some_and(|kind| kind.heavy())
-    }
-
-    /// [`JobKind::choices`] of kind `name` for a job in `project` (`None` for an unknown
-    /// kind).
-    pub fn choices(&self, name: &str, project: Option<&str>) -> Option<Value> {
-        self.kinds.get(name).map(|kind| kind.choices(project))
     }
 
     pub(crate) fn get(&self, name: &str) -> Option<&Arc<dyn ErasedKind>> {

@@ -99,13 +99,6 @@ impl Registry {
         self.methods.keys().copied().collect()
     }
 
-    /// The methods that could not be loaded, by name, with the reason.
-    pub fn unavailable(&self) -> impl Iterator<Item = (&'static str, &str)> {
-        self.unavailable
-            .iter()
-            .map(|(name, why)| (*name, why.as_str()))
-    }
-
     pub fn iter(&self) -> impl Iterator<Item = &Arc<dyn Method>> {
         self.methods.values()
     }

@@ -229,24 +229,6 @@ impl JobKind for Benchmark {
         config.validate().map_err(|e| e.to_string())
     }
 
-    /// `{"datasets": [...], "methods": [...], "unavailable": {method: reason},
-    /// "alphas": [...], "grasps_per_sector": N}`: what a run in `project` can name, and
-    /// the defaults of the payload.
-    fn choices(&self, project: Option<&str>) -> Value {
-        let unavailable: serde_json::Map<String, Value> = self
-            .methods
-            .unavailable()
-            .map(|(name, why)| (name.to_string(), json!(why)))
-            .collect();
-        json!({
-            "datasets": self.available_datasets(project),
-            "methods": self.methods.names(),
-            "unavailable": unavailable,
-            "alphas": DEFAULT_ALPHAS_DEG,
-            "grasps_per_sector": DEFAULT_GRASPS_PER_SECTOR,
-        })
-    }
-
     fn run(&self, p: BenchmarkPayload, ctx: &JobContext) -> Result<BenchmarkOutput, JobFailure> {
         ctx.checkpoint(0.0, "loading the held-out objects")?;
         let dataset = self
@@ -356,34 +338,5 @@ mod tests {
         assert!(
             serde_json::from_value::<BenchmarkPayload>(json!({"dataset": "d", "typo": 1})).is_err()
         );
-    }
-
-    #[test]
-    fn choices_list_the_projects_datasets_and_the_methods() {
-        let dir = tempfile::tempdir().unwrap();
-        for (project, name) in [("1", "tiny"), ("1", "big"), ("2", "other")] {
-            let d = dir
-                .path()
-                .join(format!("projects/{project}/datasets/{name}"));
-            std::fs::create_dir_all(&d).unwrap();
-            std::fs::write(d.join("manifest.json"), "{}").unwrap();
-        }
-        // A folder without a manifest is not a dataset.
-        std::fs::create_dir_all(dir.path().join("projects/1/datasets/half-made")).unwrap();
-        let kind = Benchmark::new(dir.path(), Arc::new(Methods::standard(None)));
-        let c = kind.choices(Some("1"));
-        assert_eq!(c["datasets"], json!(["big", "tiny"]));
-        assert_eq!(c["methods"], json!(["antipodal"]));
-        // Without weights the CAPGrasp variants are listed as unavailable, with why.
-        assert!(
-            c["unavailable"]["capgrasp-cr"]
-                .as_str()
-                .unwrap()
-                .contains("weights")
-        );
-        assert_eq!(c["alphas"], json!(DEFAULT_ALPHAS_DEG));
-        assert_eq!(c["grasps_per_sector"], json!(DEFAULT_GRASPS_PER_SECTOR));
-        assert_eq!(kind.choices(Some("2"))["datasets"], json!(["other"]));
-        assert_eq!(kind.choices(Some("3"))["datasets"], json!([]));
     }
 }

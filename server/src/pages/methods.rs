@@ -684,8 +684,6 @@ pub struct MethodsPage {
     breakdown: Option<Breakdown>,
     table_csv: String,
     objects_csv: String,
-    /// Benchmark jobs still queued or running (each links its progress page).
-    active: Vec<super::bench::JobLine>,
 }
 
 pub struct RunSummary {
@@ -864,7 +862,6 @@ pub async fn page(
         breakdown,
         table_csv: format!("/dash/methods/table.csv?{}", f.query(&[])),
         objects_csv: format!("/dash/methods/objects.csv?{}", f.query(&[])),
-        active: super::bench::active_jobs(&state, &who).await?,
         nav,
     };
     Ok(page)

@@ -19,7 +19,6 @@ use crate::app::AppState;
 use crate::auth::{Auth, Principal};
 use crate::error::ApiError;
 
-pub mod bench;
 pub mod export;
 pub mod format;
 pub mod login;
@@ -42,10 +41,6 @@ pub fn router() -> Router<AppState> {
         .route("/dash/methods/curves.svg", get(methods::curves_svg))
         .route("/dash/methods/scatter.svg", get(methods::scatter_svg))
         .route("/dash/benchmark-runs", post(methods::register_run))
-        .route("/dash/benchmarks/new", get(bench::form))
-        .route("/dash/benchmarks", post(bench::submit))
-        .route("/dash/jobs/{id}", get(bench::job_page))
-        .route("/dash/jobs/{id}/cancel", post(bench::cancel))
         .route("/dash/runs", get(runs::page))
         .route("/dash/runs/jobs.csv", get(runs::jobs_csv))
         .route("/dash/runs/sets.csv", get(runs::sets_csv))

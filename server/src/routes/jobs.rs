@@ -148,37 +148,14 @@ pub async fn enqueue(
                 .ok_or_else(|| ApiError::unprocessable("project_id must be an integer"))?,
         ),
     };
-    let record = enqueue_as(
-        &state,
-        &who,
-        kind,
-        serde_json::Value::Object(payload),
-        explicit_project,
-        priority,
-    )
-    .await?;
-    Ok((StatusCode::ACCEPTED, Json(record)))
-}
-
-/// Enqueue a job of `kind` for `who`: in `project` (or, when `None`, the project of the
-/// object or grasp set the payload names), after the role and heavy-kind checks, the
-/// priority cap and the kind's own validation (422 with its message). `POST
-/// /api/v1/jobs` and the dashboards' forms both enqueue through here.
-pub async fn enqueue_as(
-    state: &AppState,
-    who: &Principal,
-    kind: String,
-    payload: serde_json::Value,
-    project: Option<i64>,
-    priority: i64,
-) -> ApiResult<JobRecord> {
-    let project_id = match project {
+    let payload = serde_json::Value::Object(payload);
+    let project_id = match explicit_project {
         Some(p) => p,
-        None => project_of_payload(state, who, &payload).await?,
+        None => project_of_payload(&state, &who, &payload).await?,
     };
     let heavy = state.queue.registry().is_heavy(&kind);
     let role = who
-        .require(state, project_id, role_to_enqueue(heavy), "project")
+        .require(&state, project_id, role_to_enqueue(heavy), "project")
         .await?;
     if heavy && !who.user.is_admin && state.config.heavy_jobs == HeavyJobs::Admins {
         return Err(ApiError::forbidden(format!(
@@ -190,22 +167,11 @@ pub async fn enqueue_as(
         .priority(priority)
         .created_by(who.user.id.to_string())
         .project(project_id.to_string());
-    Ok(state.queue.enqueue(job).await?)
+    let record = state.queue.enqueue(job).await?;
+    Ok((StatusCode::ACCEPTED, Json(record)))
 }
 
-/// Ask job `id` to stop, for `who` (an annotator in the job's project).
-pub async fn cancel_as(state: &AppState, who: &Principal, id: JobId) -> ApiResult<JobRecord> {
-    visible(state, who, id, Role::Annotator).await?;
-    Ok(state.queue.cancel(id).await?)
-}
-
-/// Job `id` when `who` may see it with at least `min` in its project (404 otherwise).
-pub async fn visible(
-    state: &AppState,
-    who: &Principal,
-    id: JobId,
-    min: Role,
-) -> ApiResult<JobRecord> {
+async fn visible(state: &AppState, who: &Principal, id: JobId, min: Role) -> ApiResult<JobRecord> {
     let job = state.queue.get(id).await?;
     match job
         .project_id
@@ -227,7 +193,7 @@ pub async fn visible(
     Ok(job)
 }
 
-pub fn parse_job_id(s: &str) -> ApiResult<JobId> {
+fn parse_job_id(s: &str) -> ApiResult<JobId> {
     s.parse::<JobId>().map_err(|_| ApiError::not_found("job"))
 }
 
@@ -251,7 +217,9 @@ pub async fn cancel(
     Auth(who): Auth,
     ApiPath(id): ApiPath<String>,
 ) -> ApiResult<Json<JobRecord>> {
-    Ok(Json(cancel_as(&state, &who, parse_job_id(&id)?).await?))
+    let id = parse_job_id(&id)?;
+    visible(&state, &who, id, Role::Annotator).await?;
+    Ok(Json(state.queue.cancel(id).await?))
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
