@@ -234,10 +234,7 @@ fn a_side_the_scan_did_not_see_is_no_evidence_against_the_contacts() {
     // A depth view from +y sees only the +y face of the box (and the top): on the -y
     // side the pad's first point is the top face's rim, a face seen edge-on, which is
     // no evidence; the +y face is flat; the factor stays 1.
-    let seen: Vec<Point3<f32>> = cloud()
-        .into_iter()
-        .filter(|p| p.y > -0.0199)
-        .collect();
+    let seen: Vec<Point3<f32>> = cloud().into_iter().filter(|p| p.y > -0.0199).collect();
     let clear = top_down_closing_along_y(Vector3::new(0.0, 0.0, 0.025));
     assert!(with_contacts().counts(&clear, &seen).contact > 0.99);
 }
