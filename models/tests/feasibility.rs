@@ -11,8 +11,12 @@ use capgrasp_models::{Cone, Grasp, RefineMode, Sampler};
 use common::*;
 use nalgebra::{Point3, Vector3};
 
-/// What the shipped weights sampled on [`golden_run`]'s cloud before the feasibility
-/// term existed (written by the sampler of commit dae1762).
+/// What the shipped weights sample on [`golden_run`]'s cloud with the feasibility term
+/// switched off: the paper's sampler. First written by the sampler of commit dae1762,
+/// before the term existed; rewritten only when the shipped weights or the networks'
+/// forward change, with `CAPGRASP_WRITE_GOLDEN=1 cargo nextest run --workspace -E
+/// 'test(switched_off_it_reproduces_the_paper_sampler)'` (the models' git history says
+/// which change it followed).
 const GOLDEN: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/tests/data/sampler_golden.json"
@@ -107,6 +111,10 @@ fn switched_off_it_reproduces_the_paper_sampler() {
     let mut s = shipped();
     assert!(s.feasibility.enabled, "loaded CAPGrasp weights have it on");
     s.feasibility = FeasibilityConfig::disabled();
+    if std::env::var_os("CAPGRASP_WRITE_GOLDEN").is_some() {
+        let run = serde_json::to_string_pretty(&golden_run(&s)).unwrap();
+        std::fs::write(GOLDEN, run + "\n").unwrap();
+    }
     let golden: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(GOLDEN).unwrap()).unwrap();
     same_run(&golden_run(&s), &golden).unwrap();
