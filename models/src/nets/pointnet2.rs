@@ -20,6 +20,10 @@ use serde::{Deserialize, Serialize};
 use crate::error::ModelError;
 
 mod fused;
+mod grid;
+
+use grid::PointGrid;
+use rayon::prelude::*;
 
 /// One set-abstraction level.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -298,10 +302,210 @@ pub struct BatchGrouping {
     inference: bool,
 }
 
+/// One sample's gather indices of one level (the per-sample rows of [`LevelIndices`]).
+struct SampleLevel {
+    points: Vec<u32>,
+    centres: Vec<u32>,
+    features: Vec<u32>,
+    flag: Vec<f32>,
+    object_only: Vec<bool>,
+}
+
+/// The previous level's object points of one level, for the balls of prefix centroids.
+struct LevelPoints {
+    points: Vec<Point3<f32>>,
+    grid: Option<PointGrid>,
+}
+
+/// Fewest points a grid is built over: below it the linear scan is as fast.
+const GRID_MIN_POINTS: usize = 128;
+
+/// What the per-sample grouping of a batch shares.
+struct GroupingContext<'a> {
+    config: &'a PointNet2Config,
+    q: usize,
+    p0: usize,
+    one_object: bool,
+    /// Per level, (c * q + j): prefix point j is in prefix centroid c's ball.
+    rigid: Option<&'a [Vec<bool>]>,
+}
+
+impl GroupingContext<'_> {
+    /// Per level, the previous level's object points (and a grid over them when they
+    /// are many); empty without a prefix, where no ball is searched.
+    fn grids(&self, s: &GroupingSample<'_>) -> Vec<LevelPoints> {
+        if self.q == 0 {
+            return Vec::new();
+        }
+        self.config
+            .levels
+            .iter()
+            .enumerate()
+            .map(|(li, l)| {
+                let points: Vec<Point3<f32>> = match li {
+                    0 => s.cloud.to_vec(),
+                    _ => s.grouping.centroids[li - 1]
+                        .iter()
+                        .map(|&i| s.cloud[i as usize])
+                        .collect(),
+                };
+                let grid =
+                    (points.len() >= GRID_MIN_POINTS).then(|| PointGrid::new(&points, l.radius));
+                LevelPoints { points, grid }
+            })
+            .collect()
+    }
+
+    /// Gather indices of sample `si` at every level.
+    fn sample(
+        &self,
+        si: usize,
+        s: &GroupingSample<'_>,
+        objects: &[LevelPoints],
+    ) -> Vec<SampleLevel> {
+        let q = self.q;
+        let base = (si * self.p0) as u32;
+        let levels = &self.config.levels;
+        let mut out: Vec<SampleLevel> = Vec::with_capacity(levels.len());
+        let mut group: Vec<u32> = Vec::new();
+        let mut found: Vec<u32> = Vec::new();
+        for (li, l) in levels.iter().enumerate() {
+            let k = q + l.npoint;
+            let s_n = l.nsample;
+            let r2 = l.radius * l.radius;
+            let prev_obj: Option<&[u32]> = (li > 0).then(|| &s.grouping.centroids[li - 1][..]);
+            let prev_p = q + prev_obj.map_or(self.config.num_points, <[u32]>::len);
+            // Level-0 index of a previous-level point (prefix first, then objects).
+            let to_level0 = |g: u32| -> u32 {
+                if (g as usize) < q {
+                    g
+                } else {
+                    let i = g - q as u32;
+                    q as u32 + prev_obj.map_or(i, |o| o[i as usize])
+                }
+            };
+            let centres = &s.grouping.centroids[li];
+            let rows = k * s_n;
+            let mut lv = SampleLevel {
+                points: Vec::with_capacity(rows),
+                centres: Vec::with_capacity(k),
+                features: Vec::with_capacity(if li > 0 { rows } else { 0 }),
+                flag: Vec::with_capacity(if li == 0 && q > 0 { rows } else { 0 }),
+                object_only: Vec::with_capacity(if self.one_object { k } else { 0 }),
+            };
+            for c in 0..k {
+                group.clear();
+                let (centre, centre0) = if c < q {
+                    (s.prefix[c], c as u32)
+                } else {
+                    let i = centres[c - q];
+                    (s.cloud[i as usize], q as u32 + i)
+                };
+                match self.rigid {
+                    Some(rigid) if c < q => {
+                        let within = &rigid[li][c * q..(c + 1) * q];
+                        for (j, _) in within.iter().enumerate().filter(|(_, w)| **w) {
+                            if group.len() < s_n {
+                                group.push(j as u32);
+                            }
+                        }
+                    }
+                    _ => {
+                        for (j, p) in s.prefix.iter().enumerate() {
+                            if group.len() < s_n && (p - centre).norm_squared() < r2 {
+                                group.push(j as u32);
+                            }
+                        }
+                    }
+                }
+                if c < q {
+                    found.clear();
+                    let want = s_n - group.len();
+                    let obj = &objects[li];
+                    match &obj.grid {
+                        Some(grid) => {
+                            grid.ball(&obj.points, &centre, l.radius, r2, want, &mut found)
+                        }
+                        None => ball(&obj.points, &centre, r2, want, &mut found),
+                    }
+                    group.extend(found.iter().map(|&i| i + q as u32));
+                } else {
+                    for &i in &s.grouping.neighbours[li][c - q] {
+                        if group.len() >= s_n {
+                            break;
+                        }
+                        group.push(i + q as u32);
+                    }
+                }
+                // A centroid is itself a previous-level point; this only guards
+                // against rounding at the radius.
+                if group.is_empty() {
+                    group.push(if c < q { c as u32 } else { q as u32 });
+                }
+                let first = group[0];
+                group.resize(s_n, first);
+                if self.one_object {
+                    let prev_only = out.last().map(|p| &p.object_only);
+                    lv.object_only.push(
+                        c >= q
+                            && group.iter().all(|&g| {
+                                g as usize >= q && prev_only.is_none_or(|p| p[g as usize])
+                            }),
+                    );
+                }
+                lv.centres.push(base + centre0);
+                for &g in &group {
+                    lv.points.push(base + to_level0(g));
+                    if li > 0 {
+                        lv.features.push((si * prev_p) as u32 + g);
+                    }
+                    if li == 0 && q > 0 {
+                        lv.flag.push(if (g as usize) < q { 1f32 } else { 0.0 });
+                    }
+                }
+            }
+            out.push(lv);
+        }
+        out
+    }
+}
+
 impl BatchGrouping {
+    /// The grouping of a batch. Between two prefix points, ball membership is decided by
+    /// their distance in each sample's prefix (see [`BatchGrouping::with_rigid_prefix`]
+    /// for prefixes that are one rigid shape).
     pub fn new(
         config: &PointNet2Config,
         samples: &[GroupingSample<'_>],
+        device: &Device,
+    ) -> Result<Self, ModelError> {
+        Self::build(config, samples, None, device)
+    }
+
+    /// The grouping of a batch whose prefixes are all placements of one rigid `shape`
+    /// (the discriminator's gripper control points in the gripper frame): whether a
+    /// prefix point lies in another prefix point's ball is decided once, from the
+    /// distance in `shape` (f64), instead of per sample from the f32 placed points.
+    ///
+    /// Why: a rigid distance that equals a ball radius (two Panda control points are
+    /// exactly 3 cm apart, the shipped first radius) is a tie that f32 rounding of the
+    /// placed points breaks one way or the other from pose to pose, so the network's
+    /// input, and D, jumped for sub-micrometre moves. Decided in the shape, the tie
+    /// follows the ball's strict `<`: a point at exactly the radius is outside, in every
+    /// pose. Distances between prefix and object points are unaffected.
+    pub fn with_rigid_prefix(
+        config: &PointNet2Config,
+        samples: &[GroupingSample<'_>],
+        shape: &[Point3<f64>],
+        device: &Device,
+    ) -> Result<Self, ModelError> {
+        Self::build(config, samples, Some(shape), device)
+    }
+
+    fn build(
+        config: &PointNet2Config,
+        samples: &[GroupingSample<'_>],
+        shape: Option<&[Point3<f64>]>,
         device: &Device,
     ) -> Result<Self, ModelError> {
         let m = samples.len();
@@ -317,112 +521,98 @@ impl BatchGrouping {
                 "all samples of a batch need the same cloud size and prefix length".into(),
             ));
         }
+        if let Some(shape) = shape
+            && shape.len() != q
+        {
+            return Err(ModelError::BadInput(format!(
+                "the rigid prefix shape has {} points, the samples {q}",
+                shape.len()
+            )));
+        }
         let p0 = q + config.num_points;
         let one_object = samples.iter().all(|s| {
             std::ptr::eq(s.grouping, samples[0].grouping) && std::ptr::eq(s.cloud, samples[0].cloud)
         });
-        let mut levels = Vec::new();
-        let mut prev_object_only: Vec<bool> = Vec::new();
-        // Per sample: level-0 cloud indices of the previous level's object points.
-        let mut prev_obj: Vec<Vec<u32>> = vec![(0..config.num_points as u32).collect(); m];
+        // Per level, (c, j) -> prefix point j is in prefix centroid c's ball (rigid shape).
+        let rigid: Option<Vec<Vec<bool>>> = shape.map(|shape| {
+            config
+                .levels
+                .iter()
+                .map(|l| {
+                    let r2 = f64::from(l.radius) * f64::from(l.radius);
+                    let mut w = Vec::with_capacity(q * q);
+                    for c in shape {
+                        w.extend(shape.iter().map(|p| (p - c).norm_squared() < r2));
+                    }
+                    w
+                })
+                .collect()
+        });
+        let context = GroupingContext {
+            config,
+            q,
+            p0,
+            one_object,
+            rigid: rigid.as_deref(),
+        };
+        // The grid over one shared cloud serves every sample; otherwise each sample
+        // builds its own.
+        let shared_grids = one_object.then(|| context.grids(&samples[0]));
+        let per_sample: Vec<Vec<SampleLevel>> = samples
+            .par_iter()
+            .enumerate()
+            .map(|(si, s)| match &shared_grids {
+                Some(grids) => context.sample(si, s, grids),
+                None => context.sample(si, s, &context.grids(s)),
+            })
+            .collect();
+        let mut levels = Vec::with_capacity(config.levels.len());
         for (li, l) in config.levels.iter().enumerate() {
             let k = q + l.npoint;
             let s_n = l.nsample;
-            let r2 = l.radius * l.radius;
-            let prev_p = q + prev_obj[0].len();
-            let mut pts = Vec::with_capacity(m * k * s_n);
-            let mut ctr = Vec::with_capacity(m * k);
-            let mut feat = Vec::with_capacity(if li > 0 { m * k * s_n } else { 0 });
-            let mut flag = Vec::with_capacity(if li == 0 && q > 0 { m * k * s_n } else { 0 });
-            let mut next_obj = Vec::with_capacity(m);
-            let mut object_only = Vec::with_capacity(if one_object { m * k } else { 0 });
-            let mut group: Vec<u32> = Vec::with_capacity(s_n);
-            for (si, s) in samples.iter().enumerate() {
-                let obj = &prev_obj[si];
-                let obj_pts: Vec<Point3<f32>> = obj.iter().map(|&i| s.cloud[i as usize]).collect();
-                let centres = &s.grouping.centroids[li];
-                let base = (si * p0) as u32;
-                // Level-0 index of a previous-level point (prefix first, then objects).
-                let to_level0 = |g: u32| -> u32 {
-                    if (g as usize) < q {
-                        g
-                    } else {
-                        q as u32 + obj[g as usize - q]
-                    }
-                };
-                for c in 0..k {
-                    group.clear();
-                    let (centre, centre0) = if c < q {
-                        (s.prefix[c], c as u32)
-                    } else {
-                        let i = centres[c - q];
-                        (s.cloud[i as usize], q as u32 + i)
-                    };
-                    for (j, p) in s.prefix.iter().enumerate() {
-                        if group.len() < s_n && (p - centre).norm_squared() < r2 {
-                            group.push(j as u32);
-                        }
-                    }
-                    if c < q {
-                        let mut found = Vec::new();
-                        ball(&obj_pts, &centre, r2, s_n - group.len(), &mut found);
-                        group.extend(found.iter().map(|&i| i + q as u32));
-                    } else {
-                        for &i in &s.grouping.neighbours[li][c - q] {
-                            if group.len() >= s_n {
-                                break;
-                            }
-                            group.push(i + q as u32);
-                        }
-                    }
-                    // A centroid is itself a previous-level point; this only guards
-                    // against rounding at the radius.
-                    if group.is_empty() {
-                        group.push(if c < q { c as u32 } else { q as u32 });
-                    }
-                    let first = group[0];
-                    group.resize(s_n, first);
-                    if one_object {
-                        let prev_row = si * prev_p;
-                        object_only.push(
-                            c >= q
-                                && group.iter().all(|&g| {
-                                    g as usize >= q
-                                        && (li == 0 || prev_object_only[prev_row + g as usize])
-                                }),
-                        );
-                    }
-                    ctr.push(base + centre0);
-                    for &g in &group {
-                        pts.push(base + to_level0(g));
-                        if li > 0 {
-                            feat.push((si * prev_p) as u32 + g);
-                        }
-                        if li == 0 && q > 0 {
-                            flag.push(if (g as usize) < q { 1f32 } else { 0.0 });
-                        }
-                    }
+            let cat_u32 = |f: fn(&SampleLevel) -> &Vec<u32>| -> Vec<u32> {
+                let mut v = Vec::with_capacity(m * k * s_n);
+                for s in &per_sample {
+                    v.extend_from_slice(f(&s[li]));
                 }
-                next_obj.push(centres.clone());
-            }
+                v
+            };
+            let points = cat_u32(|s| &s.points);
+            let centres = cat_u32(|s| &s.centres);
+            let features = (li > 0).then(|| cat_u32(|s| &s.features));
+            let flag = (li == 0 && q > 0).then(|| {
+                let mut v = Vec::with_capacity(m * k * s_n);
+                for s in &per_sample {
+                    v.extend_from_slice(&s[li].flag);
+                }
+                v
+            });
+            let object_only = one_object.then(|| {
+                let mut v = Vec::with_capacity(m * k);
+                for s in &per_sample {
+                    v.extend_from_slice(&s[li].object_only);
+                }
+                v
+            });
             levels.push(LevelIndices {
-                points: pts,
-                centres: ctr,
-                features: (li > 0).then_some(feat),
-                flag: (li == 0 && q > 0).then_some(flag),
-                object_only: one_object.then(|| object_only.clone()),
+                points,
+                centres,
+                features,
+                flag,
+                object_only,
                 shape: (k, s_n),
                 radius: l.radius,
             });
-            prev_obj = next_obj;
-            prev_object_only = object_only;
         }
-        let last = q + prev_obj[0].len();
+        let last = q + config.levels.last().map_or(config.num_points, |l| l.npoint);
         let mut global = Vec::with_capacity(m * last);
-        for (si, obj) in prev_obj.iter().enumerate() {
+        for (si, s) in samples.iter().enumerate() {
             let base = (si * p0) as u32;
             global.extend((0..q as u32).map(|j| base + j));
-            global.extend(obj.iter().map(|&i| base + q as u32 + i));
+            match s.grouping.centroids.last() {
+                Some(obj) => global.extend(obj.iter().map(|&i| base + q as u32 + i)),
+                None => global.extend((0..config.num_points as u32).map(|i| base + q as u32 + i)),
+            }
         }
         Ok(Self {
             batch: m,
@@ -766,19 +956,71 @@ mod tests {
 
     /// Runs the graph and the fused path on the same random batch and compares them.
     fn compare(config: &PointNet2Config, features: usize, prefix: usize, seed: u64) {
+        compare_batch(config, features, Prefix::Random(prefix), 0.05, seed);
+    }
+
+    /// The prefixes of a test batch.
+    enum Prefix {
+        /// Random points near and far from the object.
+        Random(usize),
+        /// The Panda control points at random poses around the object, grouped with
+        /// [`BatchGrouping::with_rigid_prefix`].
+        Gripper,
+    }
+
+    /// A random rigid placement of the control points whose centre is within `reach`.
+    fn placed_gripper(rng: &mut ChaCha8Rng, reach: f32) -> Vec<Point3<f32>> {
+        let axis = nalgebra::Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0f64),
+        );
+        let rot = nalgebra::UnitQuaternion::from_scaled_axis(axis * 3.0);
+        let t = nalgebra::Vector3::new(
+            rng.random_range(-reach..reach) as f64,
+            rng.random_range(-reach..reach) as f64,
+            rng.random_range(-reach..reach) as f64,
+        );
+        crate::geometry::PANDA_CONTROL_POINTS
+            .iter()
+            .map(|p| {
+                let c =
+                    rot * (nalgebra::Vector3::from(*p) - nalgebra::Vector3::new(0.0, 0.0, 0.09));
+                Point3::from(c + t).cast::<f32>()
+            })
+            .collect()
+    }
+
+    /// [`compare`] with a choice of prefixes and cloud extent; returns how many groups
+    /// of the last level are shared by all samples and how many are per sample.
+    fn compare_batch(
+        config: &PointNet2Config,
+        features: usize,
+        prefix: Prefix,
+        extent: f32,
+        seed: u64,
+    ) -> (usize, usize) {
         let dev = Device::Cpu;
         let vm = VarMap::new();
         let vb = VarBuilder::from_varmap(&vm, DType::F32, &dev);
-        let net = PointNet2::new(config, features, prefix > 0, vb).unwrap();
+        let q = match prefix {
+            Prefix::Random(q) => q,
+            Prefix::Gripper => crate::geometry::PANDA_CONTROL_POINTS.len(),
+        };
+        let net = PointNet2::new(config, features, q > 0, vb).unwrap();
         seed_varmap(&vm, seed);
         let mut rng = ChaCha8Rng::seed_from_u64(seed + 1);
         let m = 5;
-        let cloud = random_points(&mut rng, config.num_points, 0.05);
+        let cloud = random_points(&mut rng, config.num_points, extent);
         let grouping = ObjectGrouping::new(config, &cloud).unwrap();
-        // Grasp-like prefixes near and far from the object.
         let prefixes: Vec<Vec<Point3<f32>>> = (0..m)
-            .map(|_| random_points(&mut rng, prefix, 0.09))
+            .map(|_| match prefix {
+                Prefix::Random(q) => random_points(&mut rng, q, 0.09),
+                Prefix::Gripper => placed_gripper(&mut rng, extent),
+            })
             .collect();
+        let rigid = matches!(prefix, Prefix::Gripper);
+        let prefix = q;
         let samples: Vec<GroupingSample<'_>> = prefixes
             .iter()
             .map(|p| GroupingSample {
@@ -787,7 +1029,20 @@ mod tests {
                 prefix: p,
             })
             .collect();
-        let g = BatchGrouping::new(config, &samples, &dev).unwrap();
+        let shape = crate::conditioning::control_point_shape();
+        let g = if rigid {
+            BatchGrouping::with_rigid_prefix(config, &samples, &shape, &dev).unwrap()
+        } else {
+            BatchGrouping::new(config, &samples, &dev).unwrap()
+        };
+        let counts = g
+            .levels
+            .last()
+            .and_then(|l| l.object_only.as_ref())
+            .map_or((0, 0), |o| {
+                let shared = o.iter().filter(|&&b| b).count();
+                (shared, o.len() - shared)
+            });
         if let Some(level) = g.levels.first() {
             // One shared cloud: the fused path shares object-only groups across samples;
             // the comparison must cover both kinds of group.
@@ -837,6 +1092,7 @@ mod tests {
         }
         // Random weights must give a non-degenerate output, or the comparison is empty.
         assert!(spread > 1e-3, "outputs are all equal: {spread}");
+        counts
     }
 
     #[test]
@@ -864,6 +1120,150 @@ mod tests {
     fn fused_matches_graph_at_the_shipped_size() {
         compare(&PointNet2Config::small(), 0, 6, 16);
         compare(&PointNet2Config::small(), 5, 0, 17);
+    }
+
+    #[test]
+    fn fused_matches_graph_with_gripper_prefixes() {
+        compare_batch(&PointNet2Config::small(), 0, Prefix::Gripper, 0.03, 18);
+        compare_batch(&tiny_config(true, true), 0, Prefix::Gripper, 0.05, 19);
+    }
+
+    #[test]
+    fn fused_shares_last_level_rows_across_grasps() {
+        // Small balls on a wide cloud: most last-level groups hold no control point, so
+        // their group-all rows are computed once per batch. Both kinds must occur.
+        let mut config = tiny_config(true, true);
+        config.levels[0].radius = 0.02;
+        config.levels[1].radius = 0.03;
+        let (shared, own) = compare_batch(&config, 0, Prefix::Gripper, 0.08, 21);
+        assert!(shared > 0 && own > 0, "{shared} shared, {own} per sample");
+    }
+
+    #[test]
+    fn fused_gathers_when_a_level_holds_fewer_rows_than_points() {
+        // 2 centroids x 3 points read fewer rows than the 24 points of level 1: the
+        // rows are gathered instead of the per-point first layer.
+        let mut config = tiny_config(true, true);
+        config.levels[1].npoint = 2;
+        config.levels[1].nsample = 3;
+        compare(&config, 4, 0, 22);
+        compare_batch(&config, 0, Prefix::Gripper, 0.05, 23);
+    }
+
+    #[test]
+    fn fused_matches_graph_with_one_layer_levels() {
+        let mut config = tiny_config(true, true);
+        config.levels[1].mlp = vec![20];
+        compare(&config, 3, 0, 24);
+        compare_batch(&config, 0, Prefix::Gripper, 0.05, 25);
+    }
+
+    fn gripper_batch(
+        config: &PointNet2Config,
+        n: usize,
+        seed: u64,
+    ) -> (Vec<Point3<f32>>, ObjectGrouping, Vec<Vec<Point3<f32>>>) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let cloud = random_points(&mut rng, config.num_points, 0.04);
+        let grouping = ObjectGrouping::new(config, &cloud).unwrap();
+        let prefixes = (0..n).map(|_| placed_gripper(&mut rng, 0.04)).collect();
+        (cloud, grouping, prefixes)
+    }
+
+    /// Whether sample `si`'s group of centroid `c` at level 0 holds prefix point `j`.
+    fn holds(g: &BatchGrouping, si: usize, c: usize, j: usize) -> bool {
+        let (k, s) = g.levels[0].shape;
+        let p0 = g.prefix + g.num_points;
+        g.levels[0].points[(si * k + c) * s..(si * k + c + 1) * s].contains(&((si * p0 + j) as u32))
+    }
+
+    #[test]
+    fn rigid_prefix_decides_the_fingertip_tie_in_the_gripper_frame() {
+        // Each finger's base and tip are exactly 3 cm apart, the shipped first radius.
+        let config = PointNet2Config::small();
+        assert_eq!(config.levels[0].radius, 0.03);
+        let (cloud, grouping, prefixes) = gripper_batch(&config, 300, 31);
+        let samples: Vec<GroupingSample<'_>> = prefixes
+            .iter()
+            .map(|p| GroupingSample {
+                grouping: &grouping,
+                cloud: &cloud,
+                prefix: p,
+            })
+            .collect();
+        let dev = Device::Cpu;
+        let plain = BatchGrouping::new(&config, &samples, &dev).unwrap();
+        let shape = crate::conditioning::control_point_shape();
+        let rigid = BatchGrouping::with_rigid_prefix(&config, &samples, &shape, &dev).unwrap();
+        let pairs = [(2, 4), (4, 2), (3, 5), (5, 3)];
+        // With per-sample f32 distances the rounding of each pose decides.
+        let inside: usize = pairs
+            .iter()
+            .map(|&(c, j)| {
+                (0..prefixes.len())
+                    .filter(|&si| holds(&plain, si, c, j))
+                    .count()
+            })
+            .sum();
+        assert!(
+            inside > 0 && inside < 4 * prefixes.len(),
+            "{inside} of {} memberships",
+            4 * prefixes.len()
+        );
+        // In the shape the tie follows the strict `<`: outside, in every pose; the two
+        // origin points (distance 0) stay in each other's ball.
+        for si in 0..prefixes.len() {
+            for &(c, j) in &pairs {
+                assert!(!holds(&rigid, si, c, j));
+            }
+            assert!(holds(&rigid, si, 0, 1) && holds(&rigid, si, 1, 0));
+        }
+    }
+
+    #[test]
+    fn rigid_prefix_equals_per_sample_distances_away_from_ties() {
+        // A shape with no distance near a radius: both rules give the same grouping.
+        let config = PointNet2Config::small();
+        let mut shape = crate::conditioning::control_point_shape();
+        for p in &mut shape[4..] {
+            p.z += 0.005;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(41);
+        let cloud = random_points(&mut rng, config.num_points, 0.04);
+        let grouping = ObjectGrouping::new(&config, &cloud).unwrap();
+        let prefixes: Vec<Vec<Point3<f32>>> = (0..50)
+            .map(|_| {
+                let rot = nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(
+                    rng.random_range(-2.0..2.0),
+                    rng.random_range(-2.0..2.0),
+                    rng.random_range(-2.0..2.0f64),
+                ));
+                let t = nalgebra::Vector3::new(rng.random_range(-0.05..0.05), 0.01, -0.1);
+                shape
+                    .iter()
+                    .map(|p| Point3::from(rot * p.coords + t).cast::<f32>())
+                    .collect()
+            })
+            .collect();
+        let samples: Vec<GroupingSample<'_>> = prefixes
+            .iter()
+            .map(|p| GroupingSample {
+                grouping: &grouping,
+                cloud: &cloud,
+                prefix: p,
+            })
+            .collect();
+        let dev = Device::Cpu;
+        let plain = BatchGrouping::new(&config, &samples, &dev).unwrap();
+        let rigid = BatchGrouping::with_rigid_prefix(&config, &samples, &shape, &dev).unwrap();
+        for (a, b) in plain.levels.iter().zip(&rigid.levels) {
+            assert_eq!(a.points, b.points);
+            assert_eq!(a.features, b.features);
+            assert_eq!(a.flag, b.flag);
+            assert_eq!(a.object_only, b.object_only);
+        }
+        let short = &shape[..5];
+        assert!(BatchGrouping::with_rigid_prefix(&config, &samples, short, &dev).is_err());
     }
 
     #[test]
