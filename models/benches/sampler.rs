@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use candle_core::{Device, Tensor};
 use capgrasp_models::conditioning::PreparedCloud;
-use capgrasp_models::conditioning::control_points_f32;
+use capgrasp_models::conditioning::{control_point_shape, control_points_f32};
 use capgrasp_models::feasibility::{CloudFeasibility, FeasibilityConfig};
 use capgrasp_models::nets::pointnet2::points_tensor;
 use capgrasp_models::nets::{
@@ -186,7 +186,9 @@ fn bench(c: &mut Criterion) {
             prefix: p,
         })
         .collect();
-    let disc_g = BatchGrouping::new(&dc.backbone, &with_prefix, &dev).unwrap();
+    let shape = control_point_shape();
+    let disc_g =
+        BatchGrouping::with_rigid_prefix(&dc.backbone, &with_prefix, &shape, &dev).unwrap();
     let pre = points_tensor(&prefixes, &dev).unwrap();
     let disc_pos = disc_g.positions(Some(&pre), &clouds_200(&pts)).unwrap();
     let disc_case = ForwardCase {
@@ -212,7 +214,7 @@ fn bench(c: &mut Criterion) {
         .collect();
     let unshared_case = ForwardCase {
         net: &disc_net,
-        grouping: BatchGrouping::new(&dc.backbone, &unshared, &dev).unwrap(),
+        grouping: BatchGrouping::with_rigid_prefix(&dc.backbone, &unshared, &shape, &dev).unwrap(),
         positions: disc_case.positions.clone(),
         features: None,
         flops: disc_case.flops,
@@ -273,6 +275,28 @@ fn bench(c: &mut Criterion) {
     g.bench_function("feasibility_200x1024", |bch| {
         bch.iter(|| feasibility.scores(&starts, &pts))
     });
+    // What `capgrasp sample -n 200` runs: the shipped weights (feasibility term on, as
+    // loaded by the CLI) on a 6 cm object (2048 points on a sphere of radius 3 cm),
+    // without refinement (capgrasp-nr) and with constrained refinement (capgrasp-cr).
+    if let Ok(shipped) = Sampler::load(&default_weights_dir()) {
+        let small: Vec<Point3<f32>> = sphere_cloud(2048)
+            .iter()
+            .map(|p| Point3::from((p.coords - Vector3::new(0.0, 0.0, 0.6)) * 0.6))
+            .collect();
+        let down = Cone::from_degrees(Vector3::new(0.0, 0.0, -1.0), 60.0).unwrap();
+        for (name, refine) in [
+            ("capgrasp_nr_200_shipped", RefineMode::None),
+            ("capgrasp_cr_200_shipped", RefineMode::Constrained),
+        ] {
+            g.bench_function(name, |bch| {
+                bch.iter(|| {
+                    shipped
+                        .sample(&small, &down, 200, refine, 7, &Silent)
+                        .unwrap()
+                })
+            });
+        }
+    }
     g.bench_function("decoder_forward_200_graph", |bch| {
         bch.iter(|| decoder_case.graph())
     });

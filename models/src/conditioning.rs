@@ -353,6 +353,16 @@ pub fn grasp_features(g: &Grasp, scale: f32) -> [f32; 7] {
     ]
 }
 
+/// The rigid shape the discriminator's prefixes ([`control_points_f32`]) place: the
+/// control points in the gripper frame, for
+/// [`BatchGrouping::with_rigid_prefix`](crate::nets::BatchGrouping::with_rigid_prefix).
+pub fn control_point_shape() -> Vec<Point3<f64>> {
+    PANDA_CONTROL_POINTS
+        .iter()
+        .map(|p| Point3::from(*p))
+        .collect()
+}
+
 /// The 6 control points h(g) as f32 points (the discriminator's prefix).
 pub fn control_points_f32(g: &Grasp) -> Vec<Point3<f32>> {
     control_points(g, &PANDA_CONTROL_POINTS)

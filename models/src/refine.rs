@@ -19,7 +19,7 @@ use nalgebra::{Point3, Unit, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-use crate::conditioning::{control_points_f32, orthonormal_pair};
+use crate::conditioning::{control_point_shape, control_points_f32, orthonormal_pair};
 use crate::error::ModelError;
 use crate::feasibility::CloudFeasibility;
 use crate::geometry::{Cone, Grasp, PANDA_CONTROL_POINTS};
@@ -84,7 +84,12 @@ impl GraspScorer<'_> {
                 prefix: p,
             })
             .collect();
-        let g = BatchGrouping::new(&self.discriminator.config().backbone, &samples, self.device)?;
+        let g = BatchGrouping::with_rigid_prefix(
+            &self.discriminator.config().backbone,
+            &samples,
+            &control_point_shape(),
+            self.device,
+        )?;
         let n = self.cloud.len();
         let cloud = BatchGrouping::clouds_tensor(&[self.cloud], self.device)?
             .broadcast_as((grasps.len(), n, 3))?

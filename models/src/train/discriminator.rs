@@ -32,7 +32,7 @@ use super::common::{
     Checkpoint, Conditioned, EpochRecord, TrainConfig, TrainReport, condition, cpu, names,
     optimizer, perturb, prepare_views, set_lr,
 };
-use crate::conditioning::{PreparedCloud, control_points_f32};
+use crate::conditioning::{PreparedCloud, control_point_shape, control_points_f32};
 use crate::error::ModelError;
 use crate::geometry::Grasp;
 use crate::loss::bce_with_logits;
@@ -329,7 +329,12 @@ fn logits(
             prefix: p,
         })
         .collect();
-    let g = BatchGrouping::new(&net.config().backbone, &samples, &dev)?;
+    let g = BatchGrouping::with_rigid_prefix(
+        &net.config().backbone,
+        &samples,
+        &control_point_shape(),
+        &dev,
+    )?;
     let clouds: Vec<&[nalgebra::Point3<f32>]> =
         items.iter().map(|(c, _)| c.cloud.as_slice()).collect();
     let pos = g.positions(
