@@ -468,7 +468,7 @@ enum Body {
 }
 
 fn raw_number(rng: &mut Rng) -> &'static str {
-    *rng.pick(&[
+    rng.pick::<&str>(&[
         "1e999",
         "-1e999",
         "123456789012345678901234567890",
@@ -518,10 +518,10 @@ fn request(
             .clone();
         let path = op
             .path
-            .replace("{id}", *rng.pick(&["1", "abc", "-1"]))
+            .replace("{id}", rng.pick::<&str>(&["1", "abc", "-1"]))
             .replace(
                 "/api/v1",
-                *rng.pick(&["/api/v1", "/api/v1/nope", "/api/v2"]),
+                rng.pick::<&str>(&["/api/v1", "/api/v1/nope", "/api/v2"]),
             );
         return Fuzz {
             method,

@@ -1158,11 +1158,10 @@ mod tests {
         compare_batch(&config, 0, Prefix::Gripper, 0.05, 25);
     }
 
-    fn gripper_batch(
-        config: &PointNet2Config,
-        n: usize,
-        seed: u64,
-    ) -> (Vec<Point3<f32>>, ObjectGrouping, Vec<Vec<Point3<f32>>>) {
+    /// A cloud, its grouping, and one placed gripper's points per sample.
+    type GripperBatch = (Vec<Point3<f32>>, ObjectGrouping, Vec<Vec<Point3<f32>>>);
+
+    fn gripper_batch(config: &PointNet2Config, n: usize, seed: u64) -> GripperBatch {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let cloud = random_points(&mut rng, config.num_points, 0.04);
         let grouping = ObjectGrouping::new(config, &cloud).unwrap();
