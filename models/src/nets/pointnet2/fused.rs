@@ -134,37 +134,21 @@ struct Scratch {
     b: Vec<f32>,
 }
 
-/// `acc = max(acc, row)` element-wise (finite values; written so that it vectorises).
-fn max_into(acc: &mut [f32], row: &[f32]) {
-    for (m, v) in acc.iter_mut().zip(row) {
-        *m = if *v > *m { *v } else { *m };
-    }
-}
-
-/// Runs `layers` (ReLU between them) on `groups` groups of `rows` rows each and
-/// max-pools every group, the last layer's ReLU folded into the pool when `relu_last`
-/// (max_rows(max(v, 0)) is max(max_rows(v), 0) exactly). `fill(group, buf)` writes a
-/// group's (rows x cin) input rows into `buf`; with no layers the filled rows themselves
-/// are pooled. Returns (groups x output width) row-major.
-fn pooled<F>(
-    layers: &[Dense],
-    cin: usize,
-    relu_last: bool,
-    groups: usize,
-    rows: usize,
-    fill: F,
-) -> Vec<f32>
+/// Runs `stack` on `groups` groups of `rows` rows each and max-pools every group:
+/// `fill(group, buf)` writes a group's (rows x stack.input()) input rows into `buf`.
+/// Returns (groups x stack.output()) row-major.
+fn pooled<F>(stack: &Stack, groups: usize, rows: usize, fill: F) -> Vec<f32>
 where
     F: Fn(usize, &mut [f32]) + Sync,
 {
-    let cout = layers.last().map_or(cin, |l| l.output);
+    let cin = stack.input();
+    let cout = stack.output();
     let mut out = vec![0f32; groups * cout];
-    if groups == 0 || cout == 0 || rows == 0 {
+    if groups == 0 || cout == 0 || stack.layers.is_empty() {
         return out;
     }
-    let per_tile = (TILE_ROWS / rows).max(1);
-    let n_layers = layers.len();
-    let floor = if relu_last { 0.0 } else { f32::NEG_INFINITY };
+    let per_tile = (TILE_ROWS / rows.max(1)).max(1);
+    let n_layers = stack.layers.len();
     out.par_chunks_mut(per_tile * cout)
         .enumerate()
         .for_each_init(Scratch::default, |sc, (t, out_tile)| {
@@ -177,9 +161,11 @@ where
                 fill(g0 + gi, buf);
             }
             // Ping-pong between two buffers: each layer reads what the previous wrote.
+            // The last layer's ReLU is folded into the max-pool: max_rows(max(v, 0)) is
+            // max(max_rows(v), 0) exactly.
             let mut cur = std::mem::take(&mut sc.a);
             let mut next = std::mem::take(&mut sc.b);
-            for (li, layer) in layers.iter().enumerate() {
+            for (li, layer) in stack.layers.iter().enumerate() {
                 let relu = li + 1 < n_layers;
                 if li == 0 {
                     layer.run(&sc.input[..r * cin], r, relu, &mut cur);
@@ -188,15 +174,17 @@ where
                     std::mem::swap(&mut cur, &mut next);
                 }
             }
-            let result = if n_layers == 0 {
-                &sc.input[..r * cin]
+            let floor = if stack.relu_last {
+                0.0
             } else {
-                &cur[..r * cout]
+                f32::NEG_INFINITY
             };
             for (gi, o) in out_tile.chunks_exact_mut(cout).enumerate() {
                 o.fill(floor);
-                for row in result[gi * rows * cout..(gi + 1) * rows * cout].chunks_exact(cout) {
-                    max_into(o, row);
+                for row in cur[gi * rows * cout..(gi + 1) * rows * cout].chunks_exact(cout) {
+                    for (m, v) in o.iter_mut().zip(row) {
+                        *m = m.max(*v);
+                    }
                 }
             }
             sc.a = cur;
@@ -205,53 +193,53 @@ where
     out
 }
 
-/// The output of a set-abstraction level: one feature row per (sample, centroid),
-/// each distinct row stored once. A row of an object-only group (see
-/// [`BatchGrouping`]'s sharing) is the same in every sample and stored once per batch.
-struct Rows {
-    width: usize,
-    data: Vec<f32>,
-    /// (M * K): the row of `data` holding each (sample, centroid)'s feature.
-    row_of: Vec<u32>,
-    /// Per row of `data`: the level-0 position index of its centroid.
-    pos: Vec<u32>,
-}
-
-impl Rows {
-    fn count(&self) -> usize {
-        self.pos.len()
-    }
-
-    fn row(&self, r: usize) -> &[f32] {
-        &self.data[r * self.width..(r + 1) * self.width]
-    }
-}
-
-/// The groups of a level that are computed: with `object_only`, each centroid's
-/// object-only group once (its first occurrence) and every other group per sample;
-/// without, all (m x k) groups. Returns the computed groups (indices into m x k) and,
-/// for every (sample, centroid), the computed group it reads.
-fn distinct_groups(m: usize, k: usize, object_only: Option<&[bool]>) -> (Vec<usize>, Vec<u32>) {
-    let Some(only) = object_only else {
-        return ((0..m * k).collect(), (0..(m * k) as u32).collect());
-    };
-    let mut slot = vec![u32::MAX; k];
-    let mut groups = Vec::new();
-    let mut row_of = Vec::with_capacity(m * k);
-    for (gi, &same) in only.iter().enumerate().take(m * k) {
-        let c = gi % k;
-        if same && slot[c] != u32::MAX {
-            row_of.push(slot[c]);
-            continue;
-        }
-        let r = groups.len() as u32;
+/// [`pooled`] over the (m x k) groups of a level where `object_only[group]` marks groups
+/// whose input is the same in every sample: each such centroid is computed once (from
+/// the first sample where it is object-only) and copied, the others per sample.
+fn pooled_deduplicated<F>(
+    stack: &Stack,
+    m: usize,
+    k: usize,
+    rows: usize,
+    object_only: &[bool],
+    fill: F,
+) -> Vec<f32>
+where
+    F: Fn(usize, &mut [f32]) + Sync,
+{
+    let cout = stack.output();
+    let mut shared_slot = vec![usize::MAX; k];
+    let mut shared_groups = Vec::new();
+    let mut own_groups = Vec::new();
+    for (gi, &same) in object_only.iter().enumerate().take(m * k) {
         if same {
-            slot[c] = r;
+            let c = gi % k;
+            if shared_slot[c] == usize::MAX {
+                shared_slot[c] = shared_groups.len();
+                shared_groups.push(gi);
+            }
+        } else {
+            own_groups.push(gi);
         }
-        groups.push(gi);
-        row_of.push(r);
     }
-    (groups, row_of)
+    let shared = pooled(stack, shared_groups.len(), rows, |i, buf| {
+        fill(shared_groups[i], buf)
+    });
+    let own = pooled(stack, own_groups.len(), rows, |i, buf| {
+        fill(own_groups[i], buf)
+    });
+    let mut out = vec![0f32; m * k * cout];
+    let mut own_rows = own.chunks_exact(cout);
+    for (gi, o) in out.chunks_exact_mut(cout).enumerate() {
+        let src = if object_only[gi] {
+            let slot = shared_slot[gi % k];
+            &shared[slot * cout..(slot + 1) * cout]
+        } else {
+            own_rows.next().expect("one computed row per own group")
+        };
+        o.copy_from_slice(src);
+    }
+    out
 }
 
 fn shape_error(what: &str, expected: usize, got: usize) -> candle_core::Error {
@@ -290,19 +278,16 @@ pub(super) fn forward(
     };
     let pos = &pos[..];
     let feat = &feat[..];
-    // Groups are shared across samples only when no per-sample feature is broadcast
-    // into them (those make every group differ).
-    let share = fw == 0;
 
     // Set-abstraction levels: one group per (sample, centroid), max-pooled over its ball.
-    let mut prev: Option<Rows> = None;
+    let mut prev: Option<(Vec<f32>, usize)> = None;
     for (li, (mlp, idx)) in net.levels.iter().zip(&g.levels).enumerate() {
         let stack = Stack::new(mlp)?;
         let (k, s) = idx.shape;
         let cin = stack.input();
         let extra = match (li, &prev) {
             (0, _) => fw,
-            (_, Some(p)) => p.width,
+            (_, Some((_, c))) => *c,
             (_, None) => 0,
         };
         let expected = 3 + usize::from(idx.flag.is_some()) + extra;
@@ -310,40 +295,36 @@ pub(super) fn forward(
             return Err(shape_error("level input width", cin, expected));
         }
         let inv_r = (1.0 / idx.radius as f64) as f32;
-        let (groups, row_of) = distinct_groups(m, k, idx.object_only.as_deref().filter(|_| share));
-        let data = match (&prev, &idx.features) {
-            (Some(p), Some(fi)) => level_from_rows(&stack, idx, fi, p, &groups, pos, inv_r),
-            _ => {
-                // Level 0: gather the relative coordinates, the prefix flag and the
-                // broadcast sample features of every grouped point.
-                let fill = |i: usize, buf: &mut [f32]| {
-                    let gi = groups[i];
-                    let c = idx.centres[gi] as usize * 3;
-                    let centre = &pos[c..c + 3];
-                    let sample = gi / k;
-                    for (j, row) in buf.chunks_exact_mut(cin).enumerate() {
-                        let e = gi * s + j;
-                        let p = idx.points[e] as usize * 3;
-                        for d in 0..3 {
-                            row[d] = (pos[p + d] - centre[d]) * inv_r;
-                        }
-                        let mut o = 3;
-                        if let Some(flag) = &idx.flag {
-                            row[o] = flag[e];
-                            o += 1;
-                        }
-                        row[o..].copy_from_slice(&feat[sample * fw..(sample + 1) * fw]);
-                    }
-                };
-                pooled(&stack.layers, cin, stack.relu_last, groups.len(), s, fill)
+        let prev_feats = prev.as_ref().map(|(v, c)| (&v[..], *c));
+        let fill = |gi: usize, buf: &mut [f32]| {
+            let c = idx.centres[gi] as usize * 3;
+            let centre = &pos[c..c + 3];
+            let sample = gi / k;
+            for (j, row) in buf.chunks_exact_mut(cin).enumerate() {
+                let e = gi * s + j;
+                let p = idx.points[e] as usize * 3;
+                for d in 0..3 {
+                    row[d] = (pos[p + d] - centre[d]) * inv_r;
+                }
+                let mut o = 3;
+                if let Some(flag) = &idx.flag {
+                    row[o] = flag[e];
+                    o += 1;
+                }
+                if li == 0 {
+                    row[o..].copy_from_slice(&feat[sample * fw..(sample + 1) * fw]);
+                } else if let (Some((pf, pc)), Some(fi)) = (prev_feats, &idx.features) {
+                    let r = fi[e] as usize * pc;
+                    row[o..].copy_from_slice(&pf[r..r + pc]);
+                }
             }
         };
-        prev = Some(Rows {
-            width: stack.output(),
-            data,
-            row_of,
-            pos: groups.iter().map(|&gi| idx.centres[gi]).collect(),
-        });
+        let out = match idx.object_only.as_deref() {
+            // Broadcast per-sample features make every group differ.
+            Some(object_only) if fw == 0 => pooled_deduplicated(&stack, m, k, s, object_only, fill),
+            _ => pooled(&stack, m * k, s, fill),
+        };
+        prev = Some((out, stack.output()));
     }
 
     // Group-all level: one group per sample over its last-level points.
@@ -352,52 +333,25 @@ pub(super) fn forward(
     let cin = stack.input();
     let with_flag = prev.is_none() && g.prefix > 0;
     let expected = match &prev {
-        Some(r) => 3 + r.width,
+        Some((_, c)) => 3 + c,
         None => 3 + usize::from(with_flag) + fw,
     };
     if cin != expected {
         return Err(shape_error("global input width", cin, expected));
     }
     let inv_s = (1.0 / net.config.global_scale as f64) as f32;
-    let mut h = match &prev {
-        // The shared MLP runs on every distinct last-level row once (a row shared by all
-        // samples, once per batch); each sample then max-pools the rows it holds. The
-        // per-row outputs are already floored by the folded ReLU, and max-pooling them
-        // again is the pool over the sample's rows.
-        Some(rows) => {
-            let per_row = pooled(
-                &stack.layers,
-                cin,
-                stack.relu_last,
-                rows.count(),
-                1,
-                |r, buf| {
-                    let q = rows.pos[r] as usize * 3;
-                    for d in 0..3 {
-                        buf[d] = pos[q + d] * inv_s;
-                    }
-                    buf[3..].copy_from_slice(rows.row(r));
-                },
-            );
-            let cout = stack.output();
-            let mut out = vec![0f32; m * cout];
-            out.par_chunks_mut(cout).enumerate().for_each(|(si, o)| {
-                o.fill(f32::NEG_INFINITY);
-                for &r in &rows.row_of[si * p..(si + 1) * p] {
-                    let r = r as usize;
-                    max_into(o, &per_row[r * cout..(r + 1) * cout]);
-                }
-            });
-            out
-        }
-        None => {
-            let prefix = g.prefix;
-            pooled(&stack.layers, cin, stack.relu_last, m, p, |si, buf| {
-                for (j, row) in buf.chunks_exact_mut(cin).enumerate() {
-                    let q = g.global[si * p + j] as usize * 3;
-                    for d in 0..3 {
-                        row[d] = pos[q + d] * inv_s;
-                    }
+    let prev_feats = prev.as_ref().map(|(v, c)| (&v[..], *c));
+    let prefix = g.prefix;
+    let mut h = pooled(&stack, m, p, |si, buf| {
+        for (j, row) in buf.chunks_exact_mut(cin).enumerate() {
+            let e = si * p + j;
+            let q = g.global[e] as usize * 3;
+            for d in 0..3 {
+                row[d] = pos[q + d] * inv_s;
+            }
+            match prev_feats {
+                Some((pf, pc)) => row[3..].copy_from_slice(&pf[e * pc..(e + 1) * pc]),
+                None => {
                     let mut o = 3;
                     if with_flag {
                         row[o] = if j < prefix { 1.0 } else { 0.0 };
@@ -405,9 +359,9 @@ pub(super) fn forward(
                     }
                     row[o..].copy_from_slice(&feat[si * fw..(si + 1) * fw]);
                 }
-            })
+            }
         }
-    };
+    });
     let mut c = stack.output();
 
     if let Some(fc) = &net.fc {
@@ -416,97 +370,10 @@ pub(super) fn forward(
             return Err(shape_error("fc input width", stack.input(), c));
         }
         let input = h;
-        h = pooled(&stack.layers, c, stack.relu_last, m, 1, |i, buf| {
+        h = pooled(&stack, m, 1, |i, buf| {
             buf.copy_from_slice(&input[i * c..(i + 1) * c])
         });
         c = stack.output();
     }
     Tensor::from_vec(h, (m, c), positions.device())
-}
-
-/// A level >= 1 over the previous level's rows. Its input row for a grouped point j of
-/// centroid c is [(x_j - x_c) / r, f_j], so the first layer is
-/// `W_x x_j / r + W_f f_j + b - W_x x_c / r`: the part of point j is computed once per
-/// distinct previous row (instead of once per group that holds j, up to nsample times
-/// more), and the centroid's part once per group. When the groups hold fewer rows than
-/// there are previous rows, the rows are gathered as they are instead.
-fn level_from_rows(
-    stack: &Stack,
-    idx: &super::LevelIndices,
-    fi: &[u32],
-    prev: &Rows,
-    groups: &[usize],
-    pos: &[f32],
-    inv_r: f32,
-) -> Vec<f32> {
-    let (_, s) = idx.shape;
-    let cin = stack.input();
-    let Some(first) = stack.layers.first() else {
-        return Vec::new();
-    };
-    if prev.count() > groups.len() * s {
-        let fill = |i: usize, buf: &mut [f32]| {
-            let gi = groups[i];
-            let c = idx.centres[gi] as usize * 3;
-            let centre = &pos[c..c + 3];
-            for (j, row) in buf.chunks_exact_mut(cin).enumerate() {
-                let e = gi * s + j;
-                let p = idx.points[e] as usize * 3;
-                for d in 0..3 {
-                    row[d] = (pos[p + d] - centre[d]) * inv_r;
-                }
-                row[3..].copy_from_slice(prev.row(prev.row_of[fi[e] as usize] as usize));
-            }
-        };
-        return pooled(&stack.layers, cin, stack.relu_last, groups.len(), s, fill);
-    }
-    // W_x x_j / r + W_f f_j + b for every distinct previous row.
-    let c1 = first.output;
-    let point_part = pooled(
-        std::slice::from_ref(first),
-        cin,
-        false,
-        prev.count(),
-        1,
-        |r, buf| {
-            let q = prev.pos[r] as usize * 3;
-            for d in 0..3 {
-                buf[d] = pos[q + d] * inv_r;
-            }
-            buf[3..].copy_from_slice(prev.row(r));
-        },
-    );
-    let more = stack.layers.len() > 1;
-    let act = |x: f32| if more && x < 0.0 { 0.0 } else { x };
-    let point_row = |e: usize| {
-        let r = prev.row_of[fi[e] as usize] as usize;
-        &point_part[r * c1..(r + 1) * c1]
-    };
-    let fill = |i: usize, buf: &mut [f32]| {
-        let gi = groups[i];
-        let c = idx.centres[gi] as usize * 3;
-        let xc = [pos[c] * inv_r, pos[c + 1] * inv_r, pos[c + 2] * inv_r];
-        // The centroid's part W_x x_c / r waits in the first row, which is filled last.
-        let (head, tail) = buf.split_at_mut(c1);
-        let wt = &first.wt;
-        for (o, v) in head.iter_mut().enumerate() {
-            *v = wt[o] * xc[0] + wt[c1 + o] * xc[1] + wt[2 * c1 + o] * xc[2];
-        }
-        for (j, row) in tail.chunks_exact_mut(c1).enumerate() {
-            for ((v, a), b) in row.iter_mut().zip(point_row(gi * s + j + 1)).zip(&*head) {
-                *v = act(a - b);
-            }
-        }
-        for (v, a) in head.iter_mut().zip(point_row(gi * s)) {
-            *v = act(a - *v);
-        }
-    };
-    pooled(
-        &stack.layers[1..],
-        c1,
-        stack.relu_last,
-        groups.len(),
-        s,
-        fill,
-    )
 }
