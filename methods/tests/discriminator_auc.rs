@@ -34,9 +34,9 @@ fn every_held_out_label_is_scored_once() {
     assert_eq!(report.objects, 2);
     assert_eq!(report.grasps, 60);
     assert_eq!(report.per_object.iter().map(|o| o.1).sum::<usize>(), 60);
-    if let Some(auc) = report.auc {
-        assert!((0.0..=1.0).contains(&auc));
-    }
+    // The seeded dataset holds successes and failures, so the AUC is defined.
+    let auc = report.auc.expect("both classes among the held-out grasps");
+    assert!((0.0..=1.0).contains(&auc), "{auc}");
     // The contact subset is exactly the grasps the physics stage decided.
     let dataset = Dataset::open(&data).unwrap();
     let physics_decided: usize = dataset
