@@ -32,6 +32,8 @@ use axum::body::Body as HttpBody;
 use axum::http::{HeaderMap, Method, Request, StatusCode};
 use capgrasp_server::app::{self, AppState};
 use futures::FutureExt as _;
+use rand::{Rng as _, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde_json::{Map, Value, json};
 use tower::ServiceExt as _;
 
@@ -47,22 +49,21 @@ const MAX_PARAM_CHARS: usize = 2000;
 /// The suite's seed.
 const DEFAULT_SEED: u64 = 0x00C0_FFEE_5EED;
 
-/// splitmix64: small, seedable, the same sequence on every platform.
-struct Rng(u64);
+/// The fuzzer's random source: ChaCha8, so a seed repeats a run on every platform.
+struct Rng(ChaCha8Rng);
 
 impl Rng {
+    fn new(seed: u64) -> Self {
+        Self(ChaCha8Rng::seed_from_u64(seed))
+    }
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
+        self.0.random()
     }
     fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
+        self.0.random_range(0..n.max(1))
     }
     fn chance(&mut self, p: f64) -> bool {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64 <= p
+        self.0.random_bool(p.clamp(0.0, 1.0))
     }
     fn pick<'a, T>(&mut self, items: &'a [T]) -> &'a T {
         &items[self.below(items.len())]
@@ -1144,7 +1145,7 @@ async fn random_requests_from_the_openapi_document_never_fail_or_leak() {
         b_user,
     } = setup(&app).await;
     let files = upload_files();
-    let mut rng = Rng(seed);
+    let mut rng = Rng::new(seed);
 
     let started = Instant::now();
     let deadline = started + Duration::from_secs(secs);

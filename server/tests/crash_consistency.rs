@@ -20,6 +20,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use api_common::{ADMIN_TOKEN, cube_xyz};
+use rand::{Rng as _, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use reqwest::{Client, StatusCode};
 use serde_json::{Value, json};
 use sqlx::Row;
@@ -28,19 +30,18 @@ const BIN: &str = env!("CARGO_BIN_EXE_capgrasp");
 /// Concurrent clients of the workload.
 const CLIENTS: usize = 4;
 
-/// splitmix64, so a seed repeats a run.
-struct Rng(u64);
+/// The workload's random source: ChaCha8, so a seed repeats a run.
+struct Rng(ChaCha8Rng);
 
 impl Rng {
+    fn new(seed: u64) -> Self {
+        Self(ChaCha8Rng::seed_from_u64(seed))
+    }
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
+        self.0.random()
     }
     fn below(&mut self, n: u64) -> u64 {
-        self.next() % n.max(1)
+        self.0.random_range(0..n.max(1))
     }
 }
 
@@ -361,7 +362,7 @@ async fn acknowledged_writes_survive_kill_9_exactly_once() {
                 .as_nanos() as u64
         });
     eprintln!("crash_consistency: seed {seed}, {rounds} rounds (CAPGRASP_CRASH_SEED={seed})");
-    let mut rng = Rng(seed);
+    let mut rng = Rng::new(seed);
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
 
@@ -383,7 +384,7 @@ async fn acknowledged_writes_survive_kill_9_exactly_once() {
                 .unwrap();
             let server_base = server.base.clone();
             let b = base.clone();
-            let mut local = Rng(rng.next());
+            let mut local = Rng::new(rng.next());
             tasks.push(tokio::spawn(async move {
                 let mut done: Vec<(Write, Outcome)> = Vec::new();
                 for i in 0.. {
